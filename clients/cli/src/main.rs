@@ -1,0 +1,2 @@
+//! `lfd`: command-line client.
+fn main() {}

@@ -1,0 +1,2 @@
+//! `sawyer-bridge`.
+fn main() {}

@@ -1,0 +1,25 @@
+//! Learning core of the skill service: demonstrations, DTW alignment, Gaussian
+//! mixture models fitted by EM, model selection by BIC/AIC, and Gaussian mixture
+//! regression (GMR).
+//!
+//! Equation numbers refer to Ogenyi, Zhou, Ju, Liu, *Adaptive Collision-Free
+//! Reaching Skill Learning from Demonstration* (`shared/paper/`).
+//!
+//! This crate is pure: no I/O, no async runtime, deterministic for a given seed.
+#![warn(missing_docs)]
+
+pub mod align;
+pub mod demo;
+pub mod error;
+pub mod gmm;
+pub mod gmr;
+pub mod select;
+pub mod skill;
+
+pub use align::{AlignConfig, AlignedData};
+pub use demo::Demonstration;
+pub use error::LearnError;
+pub use gmm::{Component, FitReport, Gmm, GmmParams};
+pub use gmr::Conditional;
+pub use select::{Criterion, CriterionScore, Selection};
+pub use skill::{train, ComponentChoice, TrainConfig, TrainEvent, TrainedModel, TrainingReport};

@@ -1,0 +1,23 @@
+//! Planner errors.
+use thiserror::Error;
+
+/// What can be wrong with a reproduction request.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum PlanError {
+    /// An obstacle is malformed (names the obstacle and the field).
+    #[error("obstacle {id}: {problem}")]
+    InvalidObstacle {
+        /// Obstacle id (or index).
+        id: String,
+        /// What is wrong.
+        problem: String,
+    },
+    /// A request parameter is out of range.
+    #[error("invalid parameter {name}: {problem}")]
+    InvalidParameter {
+        /// Parameter name.
+        name: &'static str,
+        /// What is wrong and what to change.
+        problem: String,
+    },
+}

@@ -1,0 +1,17 @@
+//! Collision-free reproduction of a learned skill (paper sections 3 and 4):
+//! covariance ellipses (Eq. 22-23), exact obstacle-to-ellipse distances
+//! (replacing the sampled Eq. 24-26), component adjustment (sec. 4.3), the
+//! classic and modified artificial potential fields (Eq. 14-21, 27-28), and a
+//! verification of every answer.
+//!
+//! 2-D and 3-D share one source. Pure: no I/O, no async runtime.
+#![warn(missing_docs)]
+
+pub mod error;
+pub mod obstacle;
+pub mod reproduce;
+pub mod scenario;
+
+pub use error::PlanError;
+pub use obstacle::{Obstacle, Shape};
+pub use reproduce::{reproduce, Method, ObstacleClearance, ReproduceParams, Reproduction, Verification, Waypoint};

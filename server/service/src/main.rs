@@ -1,0 +1,2 @@
+//! `lfd-server`: serves `lfd.v1.SkillService`.
+fn main() {}

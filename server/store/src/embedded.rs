@@ -1,0 +1,1 @@
+//! Embedded ACID backend on redb (issue 4).

@@ -1,0 +1,123 @@
+//! The skill store.
+//!
+//! A skill is a sequence of immutable revisions. Every write names the etag it
+//! expects (optional); a stale etag is refused with [`StoreError::Aborted`] and
+//! nothing changes. Backends: [`embedded`] (redb, one file, ACID; the default)
+//! and [`postgres`] (many server replicas on one database).
+#![warn(missing_docs)]
+
+pub mod embedded;
+pub mod postgres;
+
+use async_trait::async_trait;
+use lfd_learn::{Demonstration, TrainedModel};
+use serde::{Deserialize, Serialize};
+
+/// Where a skill's demonstrations are expressed and which robot it is taught on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct RobotBinding {
+    /// Built-in model name (`sawyer`) or empty when `urdf` is given.
+    pub model: String,
+    /// URDF text overriding the built-in model (empty = built-in).
+    pub urdf: String,
+    /// Tool link.
+    pub tip_frame: String,
+    /// 2-D skills: task-frame origin (x, y, z) and yaw in the base frame.
+    pub table: Option<([f64; 3], f64)>,
+}
+
+/// A stored demonstration with where it came from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StoredDemonstration {
+    /// Task-space demonstration (validated).
+    pub demo: Demonstration,
+    /// Whether it was uploaded in joint space (and mapped by FK).
+    pub joint_space: bool,
+}
+
+/// The content of one revision of a skill.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SkillRecord {
+    /// Skill id (the `{skill}` of `skills/{skill}`).
+    pub id: String,
+    /// Revision, from 1.
+    pub revision: u64,
+    /// Etag of this revision.
+    pub etag: String,
+    /// Creation time, ms since the Unix epoch.
+    pub create_time_ms: i64,
+    /// Time of this revision, ms since the Unix epoch.
+    pub update_time_ms: i64,
+    /// Free text.
+    pub description: String,
+    /// Spatial dimension (2 or 3).
+    pub dimension: usize,
+    /// Robot binding.
+    pub robot: Option<RobotBinding>,
+    /// Demonstrations.
+    pub demonstrations: Vec<StoredDemonstration>,
+    /// Trained model, if trained on the current demonstrations.
+    pub model: Option<TrainedModel>,
+    /// Training wall time, seconds.
+    pub train_seconds: f64,
+    /// Aliases -> revision.
+    pub aliases: std::collections::BTreeMap<String, u64>,
+}
+
+/// What can go wrong in the store.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    /// No such skill (or revision / alias).
+    #[error("{0} not found")]
+    NotFound(String),
+    /// The skill id is taken.
+    #[error("skill {0} already exists")]
+    AlreadyExists(String),
+    /// The caller's etag is stale.
+    #[error("etag mismatch for skill {id}: expected {expected}, current is {current}; re-read the skill and retry")]
+    Aborted {
+        /// Skill id.
+        id: String,
+        /// The etag the caller sent.
+        expected: String,
+        /// The current etag.
+        current: String,
+    },
+    /// The backend is temporarily unreachable (retry later).
+    #[error("store unavailable: {0}")]
+    Unavailable(String),
+    /// Anything else (corruption, I/O).
+    #[error("store error: {0}")]
+    Internal(String),
+}
+
+/// One page of a listing.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Page<T> {
+    /// Items.
+    pub items: Vec<T>,
+    /// Token of the next page, None at the end.
+    pub next_page_token: Option<String>,
+}
+
+/// A skill store. Implementations are safe for many concurrent callers.
+#[async_trait]
+pub trait SkillStore: Send + Sync + 'static {
+    /// Creates revision 1 of a new skill. `record.revision`/`etag`/times are set by the store.
+    async fn create(&self, record: SkillRecord) -> Result<SkillRecord, StoreError>;
+    /// Reads a revision (None = latest).
+    async fn get(&self, id: &str, revision: Option<u64>) -> Result<SkillRecord, StoreError>;
+    /// Lists the latest revisions in id order.
+    async fn list(&self, page_size: usize, page_token: Option<&str>) -> Result<Page<SkillRecord>, StoreError>;
+    /// Lists revisions of one skill, newest first.
+    async fn revisions(&self, id: &str, page_size: usize, page_token: Option<&str>) -> Result<Page<SkillRecord>, StoreError>;
+    /// Writes a new revision: `next` is the full new content (its revision,
+    /// etag and update time are set by the store). Refused with `Aborted` if
+    /// `expected_etag` is given and stale, or if the latest revision is no
+    /// longer `next.revision` (someone wrote in between).
+    async fn put(&self, next: SkillRecord, expected_etag: Option<&str>) -> Result<SkillRecord, StoreError>;
+    /// Deletes a skill and all its revisions.
+    async fn delete(&self, id: &str, expected_etag: Option<&str>) -> Result<(), StoreError>;
+    /// Whether the backend is reachable now (health checks).
+    async fn ping(&self) -> Result<(), StoreError>;
+}

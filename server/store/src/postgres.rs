@@ -1,0 +1,1 @@
+//! PostgreSQL backend (issue 7).

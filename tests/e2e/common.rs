@@ -1,0 +1,1 @@
+//! common end-to-end tests.

@@ -1,0 +1,1 @@
+//! fleet end-to-end tests.

@@ -1,0 +1,1 @@
+//! grpc end-to-end tests.

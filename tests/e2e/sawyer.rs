@@ -1,0 +1,1 @@
+//! sawyer end-to-end tests.
