@@ -13,7 +13,42 @@ pub struct AlignConfig {
 }
 
 impl Default for AlignConfig {
-    fn default() -> Self { Self { resample_points: 100, window: 0.1 } }
+    fn default() -> Self {
+        Self {
+            resample_points: 100,
+            window: 0.1,
+        }
+    }
+}
+
+/// Smallest accepted [`AlignConfig::resample_points`].
+pub const MIN_RESAMPLE_POINTS: usize = 4;
+/// Largest accepted [`AlignConfig::resample_points`].
+pub const MAX_RESAMPLE_POINTS: usize = 10_000;
+
+impl AlignConfig {
+    /// Checks the options, saying what to change.
+    pub fn validate(&self) -> Result<(), LearnError> {
+        if !(MIN_RESAMPLE_POINTS..=MAX_RESAMPLE_POINTS).contains(&self.resample_points) {
+            return Err(LearnError::InvalidParameter {
+                name: "resample_points",
+                problem: format!(
+                    "{} is outside {MIN_RESAMPLE_POINTS}..={MAX_RESAMPLE_POINTS}; 100 is a good default",
+                    self.resample_points
+                ),
+            });
+        }
+        if !(self.window.is_finite() && self.window > 0.0 && self.window <= 1.0) {
+            return Err(LearnError::InvalidParameter {
+                name: "window",
+                problem: format!(
+                    "{} must be in (0, 1] (fraction of the length; 0.1 is a good default)",
+                    self.window
+                ),
+            });
+        }
+        Ok(())
+    }
 }
 
 /// Demonstrations mapped onto a common phase.
@@ -29,11 +64,196 @@ pub struct AlignedData {
     pub start: Vec<f64>,
     /// Mean goal position.
     pub goal: Vec<f64>,
+    /// Rows per demonstration (= `resample_points`); demonstration `i` owns
+    /// rows `i * points_per_demo .. (i + 1) * points_per_demo`, at phases
+    /// `j / (points_per_demo - 1)`.
+    pub points_per_demo: usize,
+    /// Index of the reference demonstration (median duration).
+    pub reference: usize,
+    /// DTW cost (sum of squared distances along the warping path) of each
+    /// demonstration against the reference.
+    pub dtw_costs: Vec<f64>,
 }
 
 /// Resamples every demonstration, aligns all to a reference with windowed DTW
 /// and maps them onto phase in [0, 1].
+///
+/// 1. Each demonstration is resampled at `resample_points` instants evenly
+///    spaced over its own duration (linear interpolation).
+/// 2. The reference is the demonstration of median duration (lowest index on
+///    ties).
+/// 3. Every demonstration is aligned to the reference by DTW over squared
+///    Euclidean position distance, constrained to a Sakoe-Chiba band of
+///    half-width `ceil(window * resample_points)` samples.
+/// 4. Reference sample `j` defines phase `j / (N - 1)`; the demonstration's
+///    position at that phase is the mean of its samples the warping path
+///    matched to `j`. Each demonstration thus yields exactly N rows
+///    `[phase, x, y(, z)]` on the same phase grid.
 pub fn align(demos: &[Demonstration], config: &AlignConfig) -> Result<AlignedData, LearnError> {
-    let _ = (demos, config);
-    todo!("issue 2")
+    let dim = crate::demo::validate_set(demos)?;
+    config.validate()?;
+    let n = config.resample_points;
+    let res: Vec<Vec<f64>> = demos.iter().map(|d| resample(d, n)).collect();
+    let mut order: Vec<usize> = (0..demos.len()).collect();
+    order.sort_by(|&a, &b| {
+        demos[a]
+            .duration()
+            .total_cmp(&demos[b].duration())
+            .then(a.cmp(&b))
+    });
+    let reference = order[(order.len() - 1) / 2];
+    let band = ((config.window * n as f64).ceil() as usize).max(1);
+    let mut rows = Vec::with_capacity(n * demos.len());
+    let mut dtw_costs = Vec::with_capacity(demos.len());
+    let mut acc = vec![0.0; n * dim];
+    let mut cnt = vec![0usize; n];
+    for (di, r) in res.iter().enumerate() {
+        acc.iter_mut().for_each(|v| *v = 0.0);
+        cnt.iter_mut().for_each(|v| *v = 0);
+        if di == reference {
+            acc.copy_from_slice(r);
+            cnt.iter_mut().for_each(|v| *v = 1);
+            dtw_costs.push(0.0);
+        } else {
+            let (cost, path) = dtw(&res[reference], r, n, dim, band);
+            dtw_costs.push(cost);
+            for (j, i) in path {
+                cnt[j] += 1;
+                for c in 0..dim {
+                    acc[j * dim + c] += r[i * dim + c];
+                }
+            }
+        }
+        for j in 0..n {
+            let mut row = Vec::with_capacity(1 + dim);
+            row.push(j as f64 / (n - 1) as f64);
+            row.extend((0..dim).map(|c| acc[j * dim + c] / cnt[j] as f64));
+            rows.push(row);
+        }
+    }
+    let m = demos.len() as f64;
+    let duration = demos.iter().map(|d| d.duration()).sum::<f64>() / m;
+    let start = (0..dim)
+        .map(|c| demos.iter().map(|d| d.position(0)[c]).sum::<f64>() / m)
+        .collect();
+    let goal = (0..dim)
+        .map(|c| {
+            demos
+                .iter()
+                .map(|d| d.position(d.len() - 1)[c])
+                .sum::<f64>()
+                / m
+        })
+        .collect();
+    Ok(AlignedData {
+        rows,
+        dim,
+        duration,
+        start,
+        goal,
+        points_per_demo: n,
+        reference,
+        dtw_costs,
+    })
+}
+
+/// Resamples positions at `n` instants evenly spaced over the demonstration's
+/// duration by linear interpolation; flat `n * dim`.
+pub fn resample(d: &Demonstration, n: usize) -> Vec<f64> {
+    let dim = d.dim();
+    let t = d.times();
+    let (t0, t1) = (t[0], t[t.len() - 1]);
+    let mut out = Vec::with_capacity(n * dim);
+    let mut seg = 0;
+    for j in 0..n {
+        let tj = if j + 1 == n {
+            t1
+        } else {
+            t0 + (t1 - t0) * j as f64 / (n - 1) as f64
+        };
+        while seg + 2 < t.len() && t[seg + 1] < tj {
+            seg += 1;
+        }
+        let (ta, tb) = (t[seg], t[seg + 1]);
+        let u = ((tj - ta) / (tb - ta)).clamp(0.0, 1.0);
+        let (pa, pb) = (d.position(seg), d.position(seg + 1));
+        out.extend((0..dim).map(|c| pa[c] + u * (pb[c] - pa[c])));
+    }
+    out
+}
+
+/// DTW between two equally long sequences (flat `n * dim`) inside a
+/// Sakoe-Chiba band `|i - j| <= band`. Returns the total cost and the warping
+/// path as (reference index, other index) pairs from (0, 0) to (n-1, n-1).
+pub fn dtw(
+    reference: &[f64],
+    other: &[f64],
+    n: usize,
+    dim: usize,
+    band: usize,
+) -> (f64, Vec<(usize, usize)>) {
+    let w = 2 * band + 1;
+    // cell (j, i) with |i - j| <= band stored at j * w + (i + band - j).
+    let idx = |j: usize, i: usize| j * w + (i + band - j);
+    let mut cost = vec![f64::INFINITY; n * w];
+    let dist = |j: usize, i: usize| -> f64 {
+        (0..dim)
+            .map(|c| (reference[j * dim + c] - other[i * dim + c]).powi(2))
+            .sum()
+    };
+    for j in 0..n {
+        let lo = j.saturating_sub(band);
+        let hi = (j + band).min(n - 1);
+        for i in lo..=hi {
+            let d = dist(j, i);
+            let best = if i == 0 && j == 0 {
+                0.0
+            } else {
+                let mut b = f64::INFINITY;
+                if j > 0 && i < j + band {
+                    b = b.min(cost[idx(j - 1, i)]);
+                }
+                if i > 0 && j < i + band {
+                    b = b.min(cost[idx(j, i - 1)]);
+                }
+                if i > 0 && j > 0 {
+                    b = b.min(cost[idx(j - 1, i - 1)]);
+                }
+                b
+            };
+            cost[idx(j, i)] = d + best;
+        }
+    }
+    let total = cost[idx(n - 1, n - 1)];
+    // Backtrack, preferring the diagonal on ties (deterministic).
+    let mut path = vec![(n - 1, n - 1)];
+    let (mut j, mut i) = (n - 1, n - 1);
+    while i > 0 || j > 0 {
+        let diag = if i > 0 && j > 0 {
+            cost[idx(j - 1, i - 1)]
+        } else {
+            f64::INFINITY
+        };
+        let up = if j > 0 && i < j + band {
+            cost[idx(j - 1, i)]
+        } else {
+            f64::INFINITY
+        };
+        let left = if i > 0 && j < i + band {
+            cost[idx(j, i - 1)]
+        } else {
+            f64::INFINITY
+        };
+        if diag <= up && diag <= left {
+            i -= 1;
+            j -= 1;
+        } else if up <= left {
+            j -= 1;
+        } else {
+            i -= 1;
+        }
+        path.push((j, i));
+    }
+    path.reverse();
+    (total, path)
 }

@@ -11,6 +11,7 @@ pub const MAX_DEMONSTRATIONS: usize = 1000;
 /// and task-space positions (2-D or 3-D). Construct with [`Demonstration::new`],
 /// which validates.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "DemonstrationRepr", into = "DemonstrationRepr")]
 pub struct Demonstration {
     id: String,
     times: Vec<f64>,
@@ -19,33 +20,211 @@ pub struct Demonstration {
     dim: usize,
 }
 
+/// Serialised form; deserialising re-validates.
+#[derive(Serialize, Deserialize)]
+struct DemonstrationRepr {
+    id: String,
+    times: Vec<f64>,
+    positions: Vec<f64>,
+    dim: usize,
+}
+
+impl TryFrom<DemonstrationRepr> for Demonstration {
+    type Error = LearnError;
+    fn try_from(r: DemonstrationRepr) -> Result<Self, LearnError> {
+        if r.dim == 0 || r.positions.len() != r.times.len() * r.dim {
+            return Err(LearnError::InvalidDemonstration {
+                demo: r.id,
+                problem: format!(
+                    "{} coordinates do not make {} samples of dimension {}",
+                    r.positions.len(),
+                    r.times.len(),
+                    r.dim
+                ),
+            });
+        }
+        let pos = r.positions.chunks(r.dim).map(|c| c.to_vec()).collect();
+        Demonstration::new(r.id, r.times, pos)
+    }
+}
+
+impl From<Demonstration> for DemonstrationRepr {
+    fn from(d: Demonstration) -> Self {
+        DemonstrationRepr {
+            id: d.id,
+            times: d.times,
+            positions: d.positions,
+            dim: d.dim,
+        }
+    }
+}
+
 impl Demonstration {
     /// Validates and builds a demonstration. Errors name the demonstration id,
     /// the sample index and the problem (non-finite value, time not strictly
     /// increasing, wrong dimension, too few samples).
-    pub fn new(id: impl Into<String>, times: Vec<f64>, positions: Vec<Vec<f64>>) -> Result<Self, LearnError> {
-        let _ = (id.into(), times, positions);
-        todo!("issue 2")
+    pub fn new(
+        id: impl Into<String>,
+        times: Vec<f64>,
+        positions: Vec<Vec<f64>>,
+    ) -> Result<Self, LearnError> {
+        let id = id.into();
+        let n = times.len();
+        if positions.len() != n {
+            return Err(LearnError::InvalidDemonstration {
+                demo: id,
+                problem: format!(
+                    "{n} timestamps but {} positions; give one position per timestamp",
+                    positions.len()
+                ),
+            });
+        }
+        if n < MIN_SAMPLES {
+            return Err(LearnError::InvalidDemonstration {
+                demo: id,
+                problem: format!("{n} samples, at least {MIN_SAMPLES} are needed"),
+            });
+        }
+        let dim = positions[0].len();
+        if dim != 2 && dim != 3 {
+            return Err(LearnError::InvalidSample {
+                demo: id,
+                index: 0,
+                problem: format!(
+                    "position has {dim} coordinates; task space is 2-D (x, y) or 3-D (x, y, z)"
+                ),
+            });
+        }
+        let mut flat = Vec::with_capacity(n * dim);
+        for (i, (t, p)) in times.iter().zip(&positions).enumerate() {
+            if !t.is_finite() {
+                return Err(LearnError::InvalidSample {
+                    demo: id,
+                    index: i,
+                    problem: format!("time {t} is not finite"),
+                });
+            }
+            if p.len() != dim {
+                return Err(LearnError::InvalidSample {
+                    demo: id,
+                    index: i,
+                    problem: format!("position has {} coordinates, sample 0 has {dim}", p.len()),
+                });
+            }
+            if let Some(j) = p.iter().position(|v| !v.is_finite()) {
+                return Err(LearnError::InvalidSample {
+                    demo: id,
+                    index: i,
+                    problem: format!("coordinate {j} is {} (not finite)", p[j]),
+                });
+            }
+            if i > 0 && !(*t > times[i - 1]) {
+                return Err(LearnError::InvalidSample {
+                    demo: id,
+                    index: i,
+                    problem: format!(
+                        "time {t} s is not after the previous sample's {} s; times must strictly increase",
+                        times[i - 1]
+                    ),
+                });
+            }
+            flat.extend_from_slice(p);
+        }
+        Ok(Self {
+            id,
+            times,
+            positions: flat,
+            dim,
+        })
+    }
+    /// Builds from rows `[t, x, y(, z)]` (the scenario / CSV layout).
+    pub fn from_rows(id: impl Into<String>, rows: &[Vec<f64>]) -> Result<Self, LearnError> {
+        let id = id.into();
+        if let Some((i, r)) = rows.iter().enumerate().find(|(_, r)| r.len() < 2) {
+            return Err(LearnError::InvalidSample {
+                demo: id,
+                index: i,
+                problem: format!(
+                    "row has {} values; expected [t, x, y] or [t, x, y, z]",
+                    r.len()
+                ),
+            });
+        }
+        let times = rows.iter().map(|r| r[0]).collect();
+        let positions = rows.iter().map(|r| r[1..].to_vec()).collect();
+        Self::new(id, times, positions)
+    }
+    /// Rows `[(t - t0) / T, x, y(, z)]`: time normalised by this demonstration's
+    /// own duration, no alignment (the CONTRACTS §4 "fit" benchmark layout).
+    pub fn normalised_rows(&self) -> Vec<Vec<f64>> {
+        let (t0, dur) = (self.times[0], self.duration());
+        (0..self.len())
+            .map(|i| {
+                let mut r = Vec::with_capacity(1 + self.dim);
+                r.push((self.times[i] - t0) / dur);
+                r.extend_from_slice(self.position(i));
+                r
+            })
+            .collect()
     }
     /// Identifier.
-    pub fn id(&self) -> &str { &self.id }
+    pub fn id(&self) -> &str {
+        &self.id
+    }
     /// Spatial dimension (2 or 3).
-    pub fn dim(&self) -> usize { self.dim }
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
     /// Number of samples.
-    pub fn len(&self) -> usize { self.times.len() }
+    pub fn len(&self) -> usize {
+        self.times.len()
+    }
     /// Whether there are no samples (never true for a validated demonstration).
-    pub fn is_empty(&self) -> bool { self.times.is_empty() }
+    pub fn is_empty(&self) -> bool {
+        self.times.is_empty()
+    }
     /// Timestamps.
-    pub fn times(&self) -> &[f64] { &self.times }
+    pub fn times(&self) -> &[f64] {
+        &self.times
+    }
     /// Position of sample `i`.
-    pub fn position(&self, i: usize) -> &[f64] { &self.positions[i * self.dim..(i + 1) * self.dim] }
+    pub fn position(&self, i: usize) -> &[f64] {
+        &self.positions[i * self.dim..(i + 1) * self.dim]
+    }
     /// Duration, seconds (last minus first timestamp).
-    pub fn duration(&self) -> f64 { self.times[self.times.len() - 1] - self.times[0] }
+    pub fn duration(&self) -> f64 {
+        self.times[self.times.len() - 1] - self.times[0]
+    }
 }
 
 /// Validates a set of demonstrations: at least one, at most
 /// [`MAX_DEMONSTRATIONS`], all of the same dimension.
 pub fn validate_set(demos: &[Demonstration]) -> Result<usize, LearnError> {
-    let _ = demos;
-    todo!("issue 2")
+    if demos.is_empty() {
+        return Err(LearnError::InvalidDemonstrationSet(
+            "no demonstrations; upload at least one".into(),
+        ));
+    }
+    if demos.len() > MAX_DEMONSTRATIONS {
+        return Err(LearnError::InvalidDemonstrationSet(format!(
+            "{} demonstrations exceed the limit of {MAX_DEMONSTRATIONS}; train on fewer",
+            demos.len()
+        )));
+    }
+    let dim = demos[0].dim();
+    if let Some(d) = demos.iter().find(|d| d.dim() != dim) {
+        return Err(LearnError::InvalidDemonstrationSet(format!(
+            "demonstration {} is {}-D but demonstration {} is {dim}-D; all must have the same dimension",
+            d.id(),
+            d.dim(),
+            demos[0].id()
+        )));
+    }
+    Ok(dim)
+}
+
+/// Rows `[t/T, x, y(, z)]` of every demonstration stacked, no alignment: the
+/// CONTRACTS §4 "fit" benchmark input (see [`Demonstration::normalised_rows`]).
+pub fn benchmark_rows(demos: &[Demonstration]) -> Vec<Vec<f64>> {
+    demos.iter().flat_map(|d| d.normalised_rows()).collect()
 }

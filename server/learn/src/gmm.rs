@@ -1,7 +1,26 @@
 //! Gaussian mixture model (Eq. 1-4) fitted by EM (Eq. 9-13).
+//!
+//! The density is `p(x | theta) = sum_m pi_m N(x | mu_m, Sigma_m)` (Eq. 1) with
+//! weights satisfying Eq. 2-3 and Gaussian components of Eq. 4. EM alternates
+//! the E-step (responsibilities, Eq. 9-10) and the M-step (Eq. 11-13) until the
+//! mean log-likelihood per sample gains less than a tolerance.
+//!
+//! Numerics: every density is evaluated in the log domain through a Cholesky
+//! factor of the covariance, responsibilities are normalised with
+//! log-sum-exp, a ridge `reg_covar` is added to every covariance diagonal in
+//! the M-step, and components that lose all their mass are re-seeded at the
+//! worst-explained sample. All random choices come from a `ChaCha8Rng` seeded
+//! from [`GmmParams::seed`] (restart `r` uses stream `r`), so a fit is
+//! bit-for-bit reproducible.
 use crate::LearnError;
+use crate::linalg::{LN_2PI, chol_logdet, cholesky_in_place, log_sum_exp, mahalanobis_sq};
 use nalgebra::{DMatrix, DVector};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
+
+/// Tolerance on the sum of the weights accepted by [`Gmm::new`] (then renormalised).
+pub const WEIGHT_SUM_TOLERANCE: f64 = 1e-6;
 
 /// One Gaussian component: weight pi_m, mean mu_m, covariance Sigma_m (Eq. 1, 4).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -14,34 +33,245 @@ pub struct Component {
     pub covariance: DMatrix<f64>,
 }
 
-/// A Gaussian mixture model over vectors of a fixed dimension.
+/// A Gaussian mixture model over vectors of a fixed dimension (Eq. 1).
+///
+/// Always valid: construction ([`Gmm::new`]) and deserialisation check the
+/// dimensions, the weights and that every covariance is SPD.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "GmmRepr", into = "GmmRepr")]
 pub struct Gmm {
     components: Vec<Component>,
 }
 
+#[derive(Serialize, Deserialize)]
+struct GmmRepr {
+    components: Vec<Component>,
+}
+
+impl TryFrom<GmmRepr> for Gmm {
+    type Error = LearnError;
+    fn try_from(r: GmmRepr) -> Result<Self, LearnError> {
+        Gmm::new(r.components)
+    }
+}
+
+impl From<Gmm> for GmmRepr {
+    fn from(g: Gmm) -> Self {
+        GmmRepr {
+            components: g.components,
+        }
+    }
+}
+
+/// Per-component constants precomputed once for many density evaluations:
+/// `log pi_m - (D ln 2pi + ln|Sigma_m|) / 2` and the Cholesky factor.
+#[derive(Debug, Clone)]
+pub(crate) struct Prepared {
+    pub(crate) k: usize,
+    pub(crate) d: usize,
+    /// `log pi_m - 0.5 (d ln 2pi + log|Sigma_m|)`.
+    pub(crate) log_norm: Vec<f64>,
+    /// Means, `k * d`.
+    pub(crate) means: Vec<f64>,
+    /// Lower Cholesky factors, `k * d * d`.
+    pub(crate) chol: Vec<f64>,
+}
+
+impl Prepared {
+    /// `log pi_m + log N(x | mu_m, Sigma_m)` for every m into `out` (Eq. 1, 4).
+    #[inline]
+    pub(crate) fn log_joint(&self, x: &[f64], out: &mut [f64], scratch: &mut [f64]) {
+        let d = self.d;
+        for m in 0..self.k {
+            let l = &self.chol[m * d * d..(m + 1) * d * d];
+            let mu = &self.means[m * d..(m + 1) * d];
+            out[m] = self.log_norm[m] - 0.5 * mahalanobis_sq(l, d, x, mu, scratch);
+        }
+    }
+}
+
+/// Builds the Cholesky-based constants of a component list; `None` if a
+/// covariance is not positive definite (index returned in the error).
+fn prepare_flat(weights: &[f64], means: &[f64], covs: &[f64], d: usize) -> Result<Prepared, usize> {
+    let k = weights.len();
+    let mut chol = covs.to_vec();
+    let mut log_norm = Vec::with_capacity(k);
+    for m in 0..k {
+        let l = &mut chol[m * d * d..(m + 1) * d * d];
+        if !cholesky_in_place(l, d) {
+            return Err(m);
+        }
+        log_norm.push(weights[m].ln() - 0.5 * (d as f64 * LN_2PI + chol_logdet(l, d)));
+    }
+    Ok(Prepared {
+        k,
+        d,
+        log_norm,
+        means: means.to_vec(),
+        chol,
+    })
+}
+
 impl Gmm {
-    /// Builds a model, checking dimensions, weights (positive, summing to 1
-    /// within 1e-9; they are renormalised) and that covariances are SPD.
-    pub fn new(components: Vec<Component>) -> Result<Self, LearnError> {
-        let _ = components;
-        todo!("issue 2")
+    /// Builds a model, checking dimensions, weights (finite, positive, summing
+    /// to 1 within [`WEIGHT_SUM_TOLERANCE`]; they are renormalised, Eq. 2-3) and
+    /// that covariances are finite, symmetric and positive definite (Eq. 4).
+    pub fn new(mut components: Vec<Component>) -> Result<Self, LearnError> {
+        if components.is_empty() {
+            return Err(LearnError::InvalidModel(
+                "a mixture needs at least one component".into(),
+            ));
+        }
+        let d = components[0].mean.len();
+        if d == 0 {
+            return Err(LearnError::InvalidModel(
+                "component means have dimension 0".into(),
+            ));
+        }
+        let mut sum = 0.0;
+        for (m, c) in components.iter().enumerate() {
+            if c.mean.len() != d {
+                return Err(LearnError::InvalidModel(format!(
+                    "component {m} has mean dimension {} but component 0 has {d}",
+                    c.mean.len()
+                )));
+            }
+            if c.covariance.nrows() != d || c.covariance.ncols() != d {
+                return Err(LearnError::InvalidModel(format!(
+                    "component {m} covariance is {}x{}, expected {d}x{d}",
+                    c.covariance.nrows(),
+                    c.covariance.ncols()
+                )));
+            }
+            if !(c.weight.is_finite() && c.weight > 0.0) {
+                return Err(LearnError::InvalidModel(format!(
+                    "component {m} weight {} must be finite and > 0",
+                    c.weight
+                )));
+            }
+            if c.mean.iter().any(|v| !v.is_finite()) {
+                return Err(LearnError::InvalidModel(format!(
+                    "component {m} mean has a non-finite entry"
+                )));
+            }
+            if c.covariance.iter().any(|v| !v.is_finite()) {
+                return Err(LearnError::InvalidModel(format!(
+                    "component {m} covariance has a non-finite entry"
+                )));
+            }
+            let scale = c.covariance.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            for i in 0..d {
+                for j in 0..i {
+                    let (a, b) = (c.covariance[(i, j)], c.covariance[(j, i)]);
+                    if (a - b).abs() > 1e-9 * scale.max(f64::MIN_POSITIVE) {
+                        return Err(LearnError::InvalidModel(format!(
+                            "component {m} covariance is not symmetric at ({i},{j}): {a} vs {b}"
+                        )));
+                    }
+                }
+            }
+            let mut flat: Vec<f64> = (0..d * d)
+                .map(|idx| c.covariance[(idx / d, idx % d)])
+                .collect();
+            if !cholesky_in_place(&mut flat, d) {
+                return Err(LearnError::InvalidModel(format!(
+                    "component {m} covariance is not positive definite"
+                )));
+            }
+            sum += c.weight;
+        }
+        if (sum - 1.0).abs() > WEIGHT_SUM_TOLERANCE {
+            return Err(LearnError::InvalidModel(format!(
+                "weights sum to {sum}, expected 1"
+            )));
+        }
+        for c in &mut components {
+            c.weight /= sum;
+        }
+        Ok(Self { components })
     }
     /// The components.
-    pub fn components(&self) -> &[Component] { &self.components }
-    /// Number of components K.
-    pub fn n_components(&self) -> usize { self.components.len() }
-    /// Dimension of the modelled vectors.
-    pub fn dim(&self) -> usize { self.components[0].mean.len() }
-    /// Log-density log p(x | theta) (Eq. 1), computed with log-sum-exp.
-    pub fn log_pdf(&self, x: &DVector<f64>) -> f64 {
-        let _ = x;
-        todo!("issue 2")
+    pub fn components(&self) -> &[Component] {
+        &self.components
     }
+    /// Number of components K.
+    pub fn n_components(&self) -> usize {
+        self.components.len()
+    }
+    /// Dimension of the modelled vectors.
+    pub fn dim(&self) -> usize {
+        self.components[0].mean.len()
+    }
+    /// Number of free parameters with full covariances:
+    /// `(K - 1) + K d + K d (d + 1) / 2` (used by BIC/AIC).
+    pub fn n_parameters(&self) -> usize {
+        n_parameters(self.n_components(), self.dim())
+    }
+
+    /// Flattened weights, means and covariances.
+    fn flat(&self) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+        let d = self.dim();
+        let w = self.components.iter().map(|c| c.weight).collect();
+        let mut mu = Vec::with_capacity(self.n_components() * d);
+        let mut cov = Vec::with_capacity(self.n_components() * d * d);
+        for c in &self.components {
+            mu.extend(c.mean.iter());
+            for i in 0..d {
+                for j in 0..d {
+                    cov.push(c.covariance[(i, j)]);
+                }
+            }
+        }
+        (w, mu, cov)
+    }
+
+    pub(crate) fn prepared(&self) -> Prepared {
+        let (w, mu, cov) = self.flat();
+        prepare_flat(&w, &mu, &cov, self.dim()).expect("Gmm invariant: covariances are SPD")
+    }
+
+    /// Log-density log p(x | theta) (Eq. 1 with Eq. 4), computed with log-sum-exp.
+    ///
+    /// # Panics
+    /// If `x.len() != self.dim()`.
+    pub fn log_pdf(&self, x: &DVector<f64>) -> f64 {
+        assert_eq!(x.len(), self.dim(), "log_pdf: query dimension");
+        let p = self.prepared();
+        let mut lj = vec![0.0; p.k];
+        let mut s = vec![0.0; p.d];
+        p.log_joint(x.as_slice(), &mut lj, &mut s);
+        log_sum_exp(&lj)
+    }
+
+    /// Total log-likelihood `sum_i log p(x_i | theta)` of many rows (Eq. 1).
+    ///
+    /// # Panics
+    /// If a row does not have `self.dim()` entries.
+    pub fn log_likelihood(&self, rows: &[Vec<f64>]) -> f64 {
+        let p = self.prepared();
+        let mut lj = vec![0.0; p.k];
+        let mut s = vec![0.0; p.d];
+        rows.iter()
+            .map(|r| {
+                assert_eq!(r.len(), p.d, "log_likelihood: row dimension");
+                p.log_joint(r, &mut lj, &mut s);
+                log_sum_exp(&lj)
+            })
+            .sum()
+    }
+
     /// Responsibilities of each component for `x` (Eq. 9); they sum to 1.
+    ///
+    /// # Panics
+    /// If `x.len() != self.dim()`.
     pub fn responsibilities(&self, x: &DVector<f64>) -> Vec<f64> {
-        let _ = x;
-        todo!("issue 2")
+        assert_eq!(x.len(), self.dim(), "responsibilities: query dimension");
+        let p = self.prepared();
+        let mut lj = vec![0.0; p.k];
+        let mut s = vec![0.0; p.d];
+        p.log_joint(x.as_slice(), &mut lj, &mut s);
+        let lse = log_sum_exp(&lj);
+        lj.iter().map(|v| (v - lse).exp()).collect()
     }
     /// Returns a copy with component `i`'s mean replaced (used by the planner's
     /// component adjustment; every other component stays bit-identical).
@@ -52,7 +282,17 @@ impl Gmm {
     }
 }
 
+/// Number of free parameters of a full-covariance GMM: `(K-1) + K d + K d (d+1)/2`.
+pub fn n_parameters(k: usize, d: usize) -> usize {
+    (k - 1) + k * d + k * d * (d + 1) / 2
+}
+
 /// Validated EM parameters (builder, in the style of linfa's `GmmParams`).
+///
+/// `GmmParams::new(6)` with its defaults is exactly the CONTRACTS §4 "fit"
+/// benchmark workload: full covariances, ridge 1e-6, k-means++ seeding (then
+/// Lloyd's k-means), stop when the mean log-likelihood per sample gains less
+/// than 1e-3, at most 100 iterations, one restart.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GmmParams {
     /// Number of components K.
@@ -69,18 +309,508 @@ pub struct GmmParams {
     pub seed: u64,
 }
 
+/// Maximum number of Lloyd iterations of the k-means initialisation.
+const KMEANS_MAX_ITER: usize = 50;
+
 impl GmmParams {
     /// Defaults: 100 iterations, tolerance 1e-3, ridge 1e-6, 1 restart, seed 0.
     pub fn new(n_components: usize) -> Self {
-        Self { n_components, max_iter: 100, tolerance: 1e-3, reg_covar: 1e-6, n_init: 1, seed: 0 }
+        Self {
+            n_components,
+            max_iter: 100,
+            tolerance: 1e-3,
+            reg_covar: 1e-6,
+            n_init: 1,
+            seed: 0,
+        }
     }
-    /// Fits a GMM to `data` (one row per sample) with EM, k-means++ seeded.
-    /// `on_iter(iteration, mean_log_likelihood)` is called after every EM step.
+    /// Sets the iteration limit.
+    pub fn max_iter(mut self, v: usize) -> Self {
+        self.max_iter = v;
+        self
+    }
+    /// Sets the tolerance on the mean log-likelihood gain.
+    pub fn tolerance(mut self, v: f64) -> Self {
+        self.tolerance = v;
+        self
+    }
+    /// Sets the covariance ridge.
+    pub fn reg_covar(mut self, v: f64) -> Self {
+        self.reg_covar = v;
+        self
+    }
+    /// Sets the number of restarts.
+    pub fn n_init(mut self, v: usize) -> Self {
+        self.n_init = v;
+        self
+    }
+    /// Sets the seed.
+    pub fn seed(mut self, v: u64) -> Self {
+        self.seed = v;
+        self
+    }
+
+    /// Checks the parameters themselves (not the data).
+    pub fn validate(&self) -> Result<(), LearnError> {
+        let bad = |name, problem: String| Err(LearnError::InvalidParameter { name, problem });
+        if self.n_components == 0 {
+            return bad(
+                "components",
+                "K=0: a mixture needs at least 1 component; use K >= 1".into(),
+            );
+        }
+        if self.max_iter == 0 {
+            return bad("max_iter", "must be at least 1".into());
+        }
+        if !(self.tolerance.is_finite() && self.tolerance >= 0.0) {
+            return bad(
+                "tolerance",
+                format!("{} must be finite and >= 0 (e.g. 1e-3)", self.tolerance),
+            );
+        }
+        if !(self.reg_covar.is_finite() && self.reg_covar >= 0.0) {
+            return bad(
+                "reg_covar",
+                format!("{} must be finite and >= 0 (e.g. 1e-6)", self.reg_covar),
+            );
+        }
+        if self.n_init == 0 {
+            return bad("restarts", "must be at least 1".into());
+        }
+        Ok(())
+    }
+
+    /// Checks the data against the parameters and flattens it (row-major).
+    fn flatten(&self, data: &[Vec<f64>]) -> Result<(Vec<f64>, usize, usize), LearnError> {
+        self.validate()?;
+        if data.is_empty() {
+            return Err(LearnError::InvalidParameter {
+                name: "data",
+                problem: "no samples to fit".into(),
+            });
+        }
+        let d = data[0].len();
+        if d == 0 {
+            return Err(LearnError::InvalidParameter {
+                name: "data",
+                problem: "rows have dimension 0".into(),
+            });
+        }
+        let mut flat = Vec::with_capacity(data.len() * d);
+        for (i, r) in data.iter().enumerate() {
+            if r.len() != d {
+                return Err(LearnError::InvalidParameter {
+                    name: "data",
+                    problem: format!("row {i} has {} values, row 0 has {d}", r.len()),
+                });
+            }
+            if let Some(j) = r.iter().position(|v| !v.is_finite()) {
+                return Err(LearnError::InvalidParameter {
+                    name: "data",
+                    problem: format!("row {i} column {j} is not finite ({})", r[j]),
+                });
+            }
+            flat.extend_from_slice(r);
+        }
+        let distinct = count_distinct(data);
+        if self.n_components > distinct {
+            return Err(LearnError::InvalidParameter {
+                name: "components",
+                problem: format!(
+                    "K={} exceeds the {distinct} distinct samples; lower K",
+                    self.n_components
+                ),
+            });
+        }
+        Ok((flat, data.len(), d))
+    }
+
+    /// Fits a GMM to `data` (one row per sample) with EM (Eq. 9-13), k-means++
+    /// seeded k-means initialisation, `n_init` restarts (the highest final
+    /// log-likelihood wins; ties keep the earliest restart).
+    /// `on_iter(iteration, mean_log_likelihood)` is called after every EM step
+    /// (iterations restart from 1 for each restart).
     /// Errors say what to change (e.g. "K=12 exceeds the 9 distinct samples; lower K").
-    pub fn fit(&self, data: &[Vec<f64>], on_iter: &mut dyn FnMut(usize, f64)) -> Result<(Gmm, FitReport), LearnError> {
-        let _ = (data, on_iter);
-        todo!("issue 2")
+    pub fn fit(
+        &self,
+        data: &[Vec<f64>],
+        on_iter: &mut dyn FnMut(usize, f64),
+    ) -> Result<(Gmm, FitReport), LearnError> {
+        let (x, n, d) = self.flatten(data)?;
+        let k = self.n_components;
+        let mut best: Option<(Gmm, FitReport)> = None;
+        for r in 0..self.n_init {
+            let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
+            rng.set_stream(r as u64);
+            let init = kmeans_init(&x, n, d, k, &mut rng);
+            let state = m_step_hard(&x, n, d, k, &init, self.reg_covar);
+            let fitted = self.em(&x, n, d, state, on_iter)?;
+            let better = match &best {
+                None => true,
+                Some((_, rep)) => fitted.1.log_likelihood > rep.log_likelihood,
+            };
+            if better {
+                best = Some(fitted);
+            }
+        }
+        Ok(best.expect("n_init >= 1"))
     }
+
+    /// Warm-started EM (incremental training hook, beyond the paper): starts
+    /// from the components of `init` instead of k-means, e.g. to refine a
+    /// trained skill after a new demonstration arrived without refitting from
+    /// scratch. `n_init` is ignored (the start is deterministic); K is taken from
+    /// `init`.
+    pub fn fit_from(
+        &self,
+        init: &Gmm,
+        data: &[Vec<f64>],
+        on_iter: &mut dyn FnMut(usize, f64),
+    ) -> Result<(Gmm, FitReport), LearnError> {
+        let params = GmmParams {
+            n_components: init.n_components(),
+            ..self.clone()
+        };
+        let (x, n, d) = params.flatten(data)?;
+        if d != init.dim() {
+            return Err(LearnError::InvalidParameter {
+                name: "data",
+                problem: format!(
+                    "rows have {d} values but the initial model has dimension {}",
+                    init.dim()
+                ),
+            });
+        }
+        let (w, mu, cov) = init.flat();
+        params.em(
+            &x,
+            n,
+            d,
+            EmState {
+                weights: w,
+                means: mu,
+                covs: cov,
+            },
+            on_iter,
+        )
+    }
+
+    /// The EM loop proper, from an initial parameter set.
+    fn em(
+        &self,
+        x: &[f64],
+        n: usize,
+        d: usize,
+        mut st: EmState,
+        on_iter: &mut dyn FnMut(usize, f64),
+    ) -> Result<(Gmm, FitReport), LearnError> {
+        let k = st.weights.len();
+        let mut resp = vec![0.0; n * k];
+        let mut point_ll = vec![0.0; n];
+        let mut prep = st.prepare(d, self.reg_covar)?;
+        let mut ll = e_step(&prep, x, n, &mut resp, &mut point_ll);
+        let mut prev = ll / n as f64;
+        let mut iterations = 0;
+        let mut converged = false;
+        let mut reseeded = 0;
+        for it in 1..=self.max_iter {
+            reseeded += m_step(x, n, d, k, &resp, &point_ll, self.reg_covar, &mut st);
+            prep = st.prepare(d, self.reg_covar)?;
+            ll = e_step(&prep, x, n, &mut resp, &mut point_ll);
+            if !ll.is_finite() {
+                return Err(LearnError::Numerical(format!(
+                    "log-likelihood became {ll} at EM iteration {it}; scale the data or raise reg_covar"
+                )));
+            }
+            let mean = ll / n as f64;
+            iterations = it;
+            on_iter(it, mean);
+            if mean - prev < self.tolerance {
+                converged = true;
+                break;
+            }
+            prev = mean;
+        }
+        let gmm = st.into_gmm(d)?;
+        Ok((
+            gmm,
+            FitReport {
+                log_likelihood: ll,
+                mean_log_likelihood: ll / n as f64,
+                iterations,
+                converged,
+                samples: n,
+                reseeded,
+            },
+        ))
+    }
+}
+
+/// Number of distinct rows (bitwise, with -0.0 == 0.0).
+fn count_distinct(data: &[Vec<f64>]) -> usize {
+    let mut keys: Vec<Vec<u64>> = data
+        .iter()
+        .map(|r| {
+            r.iter()
+                .map(|v| if *v == 0.0 { 0 } else { v.to_bits() })
+                .collect()
+        })
+        .collect();
+    keys.sort_unstable();
+    keys.dedup();
+    keys.len()
+}
+
+/// Mixture parameters in flat form during EM.
+struct EmState {
+    weights: Vec<f64>,
+    means: Vec<f64>,
+    covs: Vec<f64>,
+}
+
+impl EmState {
+    /// Cholesky constants; if a covariance is numerically singular despite the
+    /// ridge, the ridge of that component is raised (x10 up to 8 times).
+    fn prepare(&mut self, d: usize, reg: f64) -> Result<Prepared, LearnError> {
+        for _attempt in 0..8 {
+            match prepare_flat(&self.weights, &self.means, &self.covs, d) {
+                Ok(p) => return Ok(p),
+                Err(m) => {
+                    let c = &mut self.covs[m * d * d..(m + 1) * d * d];
+                    let tr = (0..d).map(|i| c[i * d + i].abs()).sum::<f64>() / d as f64;
+                    let bump = (reg * 10.0).max(1e-10 * tr).max(1e-12);
+                    for i in 0..d {
+                        c[i * d + i] += bump;
+                    }
+                }
+            }
+        }
+        Err(LearnError::Numerical(
+            "a covariance stayed singular after raising its ridge; raise reg_covar or check for duplicated data".into(),
+        ))
+    }
+
+    fn into_gmm(self, d: usize) -> Result<Gmm, LearnError> {
+        let k = self.weights.len();
+        let comps = (0..k)
+            .map(|m| Component {
+                weight: self.weights[m],
+                mean: DVector::from_column_slice(&self.means[m * d..(m + 1) * d]),
+                covariance: DMatrix::from_row_slice(d, d, &self.covs[m * d * d..(m + 1) * d * d]),
+            })
+            .collect();
+        Gmm::new(comps)
+    }
+}
+
+/// E-step (Eq. 9): fills `resp` (n x k) and per-sample log-likelihoods,
+/// returns the total log-likelihood (Eq. 1 summed).
+fn e_step(p: &Prepared, x: &[f64], n: usize, resp: &mut [f64], point_ll: &mut [f64]) -> f64 {
+    let (k, d) = (p.k, p.d);
+    let mut scratch = vec![0.0; d];
+    let mut total = 0.0;
+    for i in 0..n {
+        let r = &mut resp[i * k..(i + 1) * k];
+        p.log_joint(&x[i * d..(i + 1) * d], r, &mut scratch);
+        let lse = log_sum_exp(r);
+        for v in r.iter_mut() {
+            *v = (*v - lse).exp();
+        }
+        point_ll[i] = lse;
+        total += lse;
+    }
+    total
+}
+
+/// M-step (Eq. 10-13) with the ridge on the diagonal. A component whose mass
+/// `Z_m` (Eq. 10) fell below `1e-10 * n` is re-seeded at the sample with the
+/// lowest log-likelihood, with the pooled covariance of the others. Returns the
+/// number of re-seeded components.
+#[allow(clippy::too_many_arguments)]
+fn m_step(
+    x: &[f64],
+    n: usize,
+    d: usize,
+    k: usize,
+    resp: &[f64],
+    point_ll: &[f64],
+    reg: f64,
+    st: &mut EmState,
+) -> usize {
+    let mut nk = vec![0.0; k];
+    for i in 0..n {
+        for m in 0..k {
+            nk[m] += resp[i * k + m];
+        }
+    }
+    let floor = 1e-10 * n as f64;
+    let mut empty = Vec::new();
+    let mut diff = vec![0.0; d];
+    for m in 0..k {
+        if nk[m] <= floor {
+            empty.push(m);
+            continue;
+        }
+        let mu = &mut st.means[m * d..(m + 1) * d];
+        mu.iter_mut().for_each(|v| *v = 0.0);
+        for i in 0..n {
+            let r = resp[i * k + m];
+            for j in 0..d {
+                mu[j] += r * x[i * d + j];
+            }
+        }
+        mu.iter_mut().for_each(|v| *v /= nk[m]);
+        let c = &mut st.covs[m * d * d..(m + 1) * d * d];
+        c.iter_mut().for_each(|v| *v = 0.0);
+        for i in 0..n {
+            let r = resp[i * k + m];
+            if r == 0.0 {
+                continue;
+            }
+            for j in 0..d {
+                diff[j] = x[i * d + j] - mu[j];
+            }
+            for a in 0..d {
+                let ra = r * diff[a];
+                for b in 0..=a {
+                    c[a * d + b] += ra * diff[b];
+                }
+            }
+        }
+        for a in 0..d {
+            for b in 0..=a {
+                let v = c[a * d + b] / nk[m];
+                c[a * d + b] = v;
+                c[b * d + a] = v;
+            }
+            c[a * d + a] += reg;
+        }
+        st.weights[m] = nk[m] / n as f64;
+    }
+    if !empty.is_empty() {
+        // Pooled covariance of the live components (or the ridge alone).
+        let mut pooled = vec![0.0; d * d];
+        let mut wsum = 0.0;
+        for m in 0..k {
+            if !empty.contains(&m) {
+                for idx in 0..d * d {
+                    pooled[idx] += nk[m] * st.covs[m * d * d + idx];
+                }
+                wsum += nk[m];
+            }
+        }
+        if wsum > 0.0 {
+            pooled.iter_mut().for_each(|v| *v /= wsum);
+        } else {
+            for a in 0..d {
+                pooled[a * d + a] = reg.max(1e-12);
+            }
+        }
+        // Worst-explained samples, distinct per re-seeded component.
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_by(|&a, &b| point_ll[a].total_cmp(&point_ll[b]).then(a.cmp(&b)));
+        for (slot, &m) in empty.iter().enumerate() {
+            let i = order[slot.min(n - 1)];
+            st.means[m * d..(m + 1) * d].copy_from_slice(&x[i * d..(i + 1) * d]);
+            st.covs[m * d * d..(m + 1) * d * d].copy_from_slice(&pooled);
+            st.weights[m] = 1.0 / n as f64;
+        }
+        let s: f64 = st.weights.iter().sum();
+        st.weights.iter_mut().for_each(|w| *w /= s);
+    }
+    empty.len()
+}
+
+/// k-means++ seeding followed by Lloyd iterations; returns a hard label per sample.
+fn kmeans_init(x: &[f64], n: usize, d: usize, k: usize, rng: &mut ChaCha8Rng) -> Vec<usize> {
+    let dist2 =
+        |i: usize, c: &[f64]| -> f64 { (0..d).map(|j| (x[i * d + j] - c[j]).powi(2)).sum() };
+    let mut centres = Vec::with_capacity(k * d);
+    let first = rng.random_range(0..n);
+    centres.extend_from_slice(&x[first * d..(first + 1) * d]);
+    let mut closest: Vec<f64> = (0..n).map(|i| dist2(i, &centres[0..d])).collect();
+    for _c in 1..k {
+        let total: f64 = closest.iter().sum();
+        let pick = if total > 0.0 {
+            let target = rng.random::<f64>() * total;
+            let mut acc = 0.0;
+            let mut chosen = None;
+            for (i, &v) in closest.iter().enumerate() {
+                acc += v;
+                if acc > target && v > 0.0 {
+                    chosen = Some(i);
+                    break;
+                }
+            }
+            // Rounding at the tail: last sample with positive distance.
+            chosen.unwrap_or_else(|| closest.iter().rposition(|&v| v > 0.0).unwrap_or(0))
+        } else {
+            rng.random_range(0..n)
+        };
+        let start = centres.len();
+        centres.extend_from_slice(&x[pick * d..(pick + 1) * d]);
+        for i in 0..n {
+            let v = dist2(i, &centres[start..start + d]);
+            if v < closest[i] {
+                closest[i] = v;
+            }
+        }
+    }
+    let mut labels = vec![usize::MAX; n];
+    for _ in 0..KMEANS_MAX_ITER {
+        let mut changed = false;
+        for i in 0..n {
+            let mut best = 0;
+            let mut bd = f64::INFINITY;
+            for c in 0..k {
+                let v = dist2(i, &centres[c * d..(c + 1) * d]);
+                if v < bd {
+                    bd = v;
+                    best = c;
+                }
+            }
+            if labels[i] != best {
+                labels[i] = best;
+                changed = true;
+            }
+        }
+        if !changed {
+            break;
+        }
+        let mut sums = vec![0.0; k * d];
+        let mut counts = vec![0usize; k];
+        for i in 0..n {
+            counts[labels[i]] += 1;
+            for j in 0..d {
+                sums[labels[i] * d + j] += x[i * d + j];
+            }
+        }
+        for c in 0..k {
+            if counts[c] > 0 {
+                for j in 0..d {
+                    centres[c * d + j] = sums[c * d + j] / counts[c] as f64;
+                }
+            }
+        }
+    }
+    labels
+}
+
+/// Initial parameters from hard labels (the M-step with one-hot responsibilities).
+/// An empty cluster gets the worst-covered sample, handled by `m_step`.
+fn m_step_hard(x: &[f64], n: usize, d: usize, k: usize, labels: &[usize], reg: f64) -> EmState {
+    let mut resp = vec![0.0; n * k];
+    for i in 0..n {
+        resp[i * k + labels[i]] = 1.0;
+    }
+    let mut st = EmState {
+        weights: vec![1.0 / k as f64; k],
+        means: vec![0.0; k * d],
+        covs: vec![0.0; k * d * d],
+    };
+    let point_ll = vec![0.0; n];
+    m_step(x, n, d, k, &resp, &point_ll, reg, &mut st);
+    st
 }
 
 /// Outcome of one EM fit.
@@ -96,4 +826,7 @@ pub struct FitReport {
     pub converged: bool,
     /// Number of samples.
     pub samples: usize,
+    /// Components re-seeded because they lost all their mass (summed over iterations).
+    #[serde(default)]
+    pub reseeded: usize,
 }

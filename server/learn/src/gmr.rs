@@ -1,5 +1,30 @@
 //! Gaussian mixture regression (Eq. 5-7).
-use crate::Gmm;
+//!
+//! Each component is split into input (I) and output (O) blocks (Eq. 5). Per
+//! component, conditioning gives (Eq. 6-7)
+//!
+//! ```text
+//! mu_k(x)  = mu_O,k + Sigma_OI,k Sigma_II,k^-1 (x - mu_I,k)
+//! Sigma_k  = Sigma_OO,k - Sigma_OI,k Sigma_II,k^-1 Sigma_IO,k
+//! ```
+//!
+//! and the components are blended by the responsibilities of the input
+//! `h_k(x) = pi_k N(x | mu_I,k, Sigma_II,k) / sum_j pi_j N(x | mu_I,j, Sigma_II,j)`
+//! (Eq. 9 restricted to the inputs, computed with log-sum-exp):
+//!
+//! ```text
+//! mu(x)    = sum_k h_k mu_k(x)
+//! Sigma(x) = sum_k h_k (Sigma_k + mu_k mu_k^T) - mu mu^T
+//! ```
+//!
+//! The per-component factors (`Sigma_II^-1` through its Cholesky factor, the
+//! regression matrix `A_k = Sigma_OI Sigma_II^-1` and `Sigma_k`) are computed
+//! once per [`GmrPlan`]; evaluating a query then does no heap allocation.
+use crate::linalg::{
+    LN_2PI, backward_solve, chol_logdet, cholesky_in_place, forward_solve, log_sum_exp,
+    mahalanobis_sq,
+};
+use crate::{Gmm, LearnError};
 use nalgebra::{DMatrix, DVector};
 
 /// Conditional distribution of the output dimensions given the inputs.
@@ -11,17 +36,290 @@ pub struct Conditional {
     pub covariance: DMatrix<f64>,
 }
 
+/// Precomputed GMR for one input/output split of one model (Eq. 5-7).
+#[derive(Debug, Clone)]
+pub struct GmrPlan {
+    k: usize,
+    p: usize,
+    q: usize,
+    inputs: Vec<usize>,
+    /// `log pi_k - (p ln 2pi + ln|Sigma_II,k|)/2`.
+    log_norm: Vec<f64>,
+    /// Input means, k * p.
+    mu_i: Vec<f64>,
+    /// Output means, k * q.
+    mu_o: Vec<f64>,
+    /// Cholesky factors of Sigma_II, k * p * p.
+    chol_ii: Vec<f64>,
+    /// Regression matrices A_k = Sigma_OI Sigma_II^-1, k * q * p (row-major q x p).
+    a: Vec<f64>,
+    /// Conditional covariances Sigma_k (Eq. 7), k * q * q.
+    cov: Vec<f64>,
+}
+
+/// Scratch buffers for [`GmrPlan::predict_into`], allocated once and reused.
+#[derive(Debug, Clone, Default)]
+pub struct GmrScratch {
+    h: Vec<f64>,
+    diff: Vec<f64>,
+    z: Vec<f64>,
+    means: Vec<f64>,
+}
+
+impl GmrPlan {
+    /// Precomputes the GMR of `gmm` for outputs `outputs` given inputs `inputs`
+    /// (dimension indices, disjoint, each < `gmm.dim()`).
+    pub fn new(gmm: &Gmm, inputs: &[usize], outputs: &[usize]) -> Result<Self, LearnError> {
+        let d = gmm.dim();
+        let (p, q) = (inputs.len(), outputs.len());
+        if p == 0 || q == 0 {
+            return Err(LearnError::InvalidParameter {
+                name: "gmr",
+                problem: "GMR needs at least one input and one output dimension".into(),
+            });
+        }
+        for &i in inputs.iter().chain(outputs) {
+            if i >= d {
+                return Err(LearnError::InvalidParameter {
+                    name: "gmr",
+                    problem: format!(
+                        "dimension index {i} is out of range for a {d}-dimensional model"
+                    ),
+                });
+            }
+        }
+        if inputs.iter().any(|i| outputs.contains(i)) {
+            return Err(LearnError::InvalidParameter {
+                name: "gmr",
+                problem: "input and output dimensions must be disjoint".into(),
+            });
+        }
+        let k = gmm.n_components();
+        let mut plan = GmrPlan {
+            k,
+            p,
+            q,
+            inputs: inputs.to_vec(),
+            log_norm: Vec::with_capacity(k),
+            mu_i: Vec::with_capacity(k * p),
+            mu_o: Vec::with_capacity(k * q),
+            chol_ii: Vec::with_capacity(k * p * p),
+            a: Vec::with_capacity(k * q * p),
+            cov: Vec::with_capacity(k * q * q),
+        };
+        let mut col = vec![0.0; p];
+        for (m, c) in gmm.components().iter().enumerate() {
+            let s = &c.covariance;
+            let mut l: Vec<f64> = (0..p * p)
+                .map(|idx| s[(inputs[idx / p], inputs[idx % p])])
+                .collect();
+            if !cholesky_in_place(&mut l, p) {
+                return Err(LearnError::InvalidModel(format!(
+                    "component {m}: input block of the covariance is not positive definite"
+                )));
+            }
+            plan.log_norm
+                .push(c.weight.ln() - 0.5 * (p as f64 * LN_2PI + chol_logdet(&l, p)));
+            plan.mu_i.extend(inputs.iter().map(|&i| c.mean[i]));
+            plan.mu_o.extend(outputs.iter().map(|&o| c.mean[o]));
+            // A = Sigma_OI Sigma_II^-1: row r of A solves Sigma_II a_r = Sigma_IO[:, r].
+            let a0 = plan.a.len();
+            for &o in outputs {
+                for (j, &i) in inputs.iter().enumerate() {
+                    col[j] = s[(i, o)];
+                }
+                forward_solve(&l, p, &mut col);
+                backward_solve(&l, p, &mut col);
+                plan.a.extend_from_slice(&col);
+            }
+            // Sigma_k = Sigma_OO - A Sigma_IO (Eq. 7), symmetrised.
+            let a = &plan.a[a0..a0 + q * p];
+            let mut cc = vec![0.0; q * q];
+            for r in 0..q {
+                for t in 0..q {
+                    let mut v = s[(outputs[r], outputs[t])];
+                    for j in 0..p {
+                        v -= a[r * p + j] * s[(inputs[j], outputs[t])];
+                    }
+                    cc[r * q + t] = v;
+                }
+            }
+            for r in 0..q {
+                for t in 0..r {
+                    let v = 0.5 * (cc[r * q + t] + cc[t * q + r]);
+                    cc[r * q + t] = v;
+                    cc[t * q + r] = v;
+                }
+            }
+            plan.cov.extend_from_slice(&cc);
+            plan.chol_ii.extend_from_slice(&l);
+        }
+        Ok(plan)
+    }
+
+    /// Number of input dimensions.
+    pub fn n_inputs(&self) -> usize {
+        self.p
+    }
+    /// Number of output dimensions.
+    pub fn n_outputs(&self) -> usize {
+        self.q
+    }
+    /// Input dimension indices.
+    pub fn inputs(&self) -> &[usize] {
+        &self.inputs
+    }
+
+    /// Responsibilities `h_k(x)` of the input `x` (Eq. 9 on the input marginal).
+    pub fn weights_into(&self, x: &[f64], h: &mut [f64], scratch: &mut [f64]) {
+        let p = self.p;
+        for m in 0..self.k {
+            h[m] = self.log_norm[m]
+                - 0.5
+                    * mahalanobis_sq(
+                        &self.chol_ii[m * p * p..(m + 1) * p * p],
+                        p,
+                        x,
+                        &self.mu_i[m * p..(m + 1) * p],
+                        scratch,
+                    );
+        }
+        let lse = log_sum_exp(&h[..self.k]);
+        for v in &mut h[..self.k] {
+            *v = (*v - lse).exp();
+        }
+    }
+
+    /// GMR at one query `x` (length = inputs): writes the conditional mean
+    /// (length q) and covariance (q x q, row-major) without allocating (once
+    /// `scratch` has grown).
+    pub fn predict_into(
+        &self,
+        x: &[f64],
+        mean: &mut [f64],
+        cov: &mut [f64],
+        scratch: &mut GmrScratch,
+    ) {
+        let (k, p, q) = (self.k, self.p, self.q);
+        assert_eq!(x.len(), p, "GMR query has {} values, expected {p}", x.len());
+        scratch.h.resize(k, 0.0);
+        scratch.diff.resize(p, 0.0);
+        scratch.z.resize(p, 0.0);
+        scratch.means.resize(k * q, 0.0);
+        self.weights_into(x, &mut scratch.h, &mut scratch.z);
+        mean[..q].iter_mut().for_each(|v| *v = 0.0);
+        cov[..q * q].iter_mut().for_each(|v| *v = 0.0);
+        for m in 0..k {
+            for j in 0..p {
+                scratch.diff[j] = x[j] - self.mu_i[m * p + j];
+            }
+            let a = &self.a[m * q * p..(m + 1) * q * p];
+            let h = scratch.h[m];
+            let mk = &mut scratch.means[m * q..(m + 1) * q];
+            for r in 0..q {
+                let mut v = self.mu_o[m * q + r];
+                for j in 0..p {
+                    v += a[r * p + j] * scratch.diff[j];
+                }
+                mk[r] = v;
+                mean[r] += h * v;
+            }
+        }
+        // sum_k h_k (Sigma_k + mu_k mu_k^T) - mu mu^T loses digits when the
+        // means are large compared with the spread; the centred form
+        // sum_k h_k (Sigma_k + (mu_k - mu)(mu_k - mu)^T) is algebraically equal
+        // (since sum_k h_k = 1) and stays positive semi-definite.
+        for m in 0..k {
+            let h = scratch.h[m];
+            if h == 0.0 {
+                continue;
+            }
+            let c = &self.cov[m * q * q..(m + 1) * q * q];
+            let mk = &scratch.means[m * q..(m + 1) * q];
+            for r in 0..q {
+                let dr = mk[r] - mean[r];
+                for t in 0..q {
+                    cov[r * q + t] += h * (c[r * q + t] + dr * (mk[t] - mean[t]));
+                }
+            }
+        }
+    }
+
+    /// GMR at many queries (each of length = inputs), flat outputs:
+    /// `means` gets `n * q` values, `covs` gets `n * q * q` values.
+    pub fn predict_many_into(&self, queries: &[f64], means: &mut Vec<f64>, covs: &mut Vec<f64>) {
+        let (p, q) = (self.p, self.q);
+        assert_eq!(
+            queries.len() % p,
+            0,
+            "queries length must be a multiple of the input count"
+        );
+        let n = queries.len() / p;
+        means.clear();
+        means.resize(n * q, 0.0);
+        covs.clear();
+        covs.resize(n * q * q, 0.0);
+        let mut s = GmrScratch::default();
+        for j in 0..n {
+            self.predict_into(
+                &queries[j * p..(j + 1) * p],
+                &mut means[j * q..(j + 1) * q],
+                &mut covs[j * q * q..(j + 1) * q * q],
+                &mut s,
+            );
+        }
+    }
+
+    /// GMR at one query, as nalgebra types.
+    pub fn predict(&self, x: &[f64], scratch: &mut GmrScratch) -> Conditional {
+        let q = self.q;
+        let mut mean = DVector::zeros(q);
+        let mut cov = DMatrix::zeros(q, q);
+        // nalgebra storage is column-major; the covariance is symmetric, so the
+        // row-major buffer can be written directly.
+        self.predict_into(x, mean.as_mut_slice(), cov.as_mut_slice(), scratch);
+        Conditional {
+            mean,
+            covariance: cov,
+        }
+    }
+}
+
 impl Gmm {
-    /// GMR: the conditional mean and covariance of dimensions `outputs` given
-    /// dimensions `inputs` at each row of `queries` (`queries[j].len() == inputs.len()`).
-    pub fn conditional(&self, inputs: &[usize], outputs: &[usize], queries: &[Vec<f64>]) -> Vec<Conditional> {
-        let _ = (inputs, outputs, queries);
-        todo!("issue 2")
+    /// GMR (Eq. 5-7): the conditional mean and covariance of dimensions
+    /// `outputs` given dimensions `inputs` at each row of `queries`
+    /// (`queries[j].len() == inputs.len()`). Per-component factors are computed
+    /// once per call (see [`GmrPlan`] to reuse them across calls).
+    ///
+    /// # Panics
+    /// If the split is invalid (index out of range, overlapping, empty) or a
+    /// query has the wrong length.
+    pub fn conditional(
+        &self,
+        inputs: &[usize],
+        outputs: &[usize],
+        queries: &[Vec<f64>],
+    ) -> Vec<Conditional> {
+        let plan =
+            GmrPlan::new(self, inputs, outputs).unwrap_or_else(|e| panic!("Gmm::conditional: {e}"));
+        let mut s = GmrScratch::default();
+        queries.iter().map(|x| plan.predict(x, &mut s)).collect()
     }
     /// Shorthand for the skill layout: output = dims 1.., input = dim 0 (phase).
     pub fn regress_phase(&self, phases: &[f64]) -> Vec<Conditional> {
         let outputs: Vec<usize> = (1..self.dim()).collect();
-        let q: Vec<Vec<f64>> = phases.iter().map(|&p| vec![p]).collect();
-        self.conditional(&[0], &outputs, &q)
+        let plan = GmrPlan::new(self, &[0], &outputs)
+            .unwrap_or_else(|e| panic!("Gmm::regress_phase: {e}"));
+        let mut s = GmrScratch::default();
+        phases.iter().map(|&p| plan.predict(&[p], &mut s)).collect()
+    }
+    /// Allocation-light variant of [`Gmm::regress_phase`]: flat row-major
+    /// outputs, `means` gets `phases.len() * D` values and `covs`
+    /// `phases.len() * D * D`, where D = `self.dim() - 1`.
+    pub fn regress_phase_into(&self, phases: &[f64], means: &mut Vec<f64>, covs: &mut Vec<f64>) {
+        let outputs: Vec<usize> = (1..self.dim()).collect();
+        let plan = GmrPlan::new(self, &[0], &outputs)
+            .unwrap_or_else(|e| panic!("Gmm::regress_phase_into: {e}"));
+        plan.predict_many_into(phases, means, covs);
     }
 }

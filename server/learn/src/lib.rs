@@ -13,13 +13,14 @@ pub mod demo;
 pub mod error;
 pub mod gmm;
 pub mod gmr;
+mod linalg;
 pub mod select;
 pub mod skill;
 
-pub use align::{AlignConfig, AlignedData};
-pub use demo::Demonstration;
+pub use align::{AlignConfig, AlignedData, align};
+pub use demo::{Demonstration, benchmark_rows, validate_set};
 pub use error::LearnError;
 pub use gmm::{Component, FitReport, Gmm, GmmParams};
-pub use gmr::Conditional;
+pub use gmr::{Conditional, GmrPlan, GmrScratch};
 pub use select::{Criterion, CriterionScore, Selection};
-pub use skill::{train, ComponentChoice, TrainConfig, TrainEvent, TrainedModel, TrainingReport};
+pub use skill::{ComponentChoice, TrainConfig, TrainEvent, TrainedModel, TrainingReport, train};

@@ -38,3 +38,133 @@ pub struct Selection {
     /// Effective sample size used in the criteria.
     pub effective_samples: f64,
 }
+
+/// One row of the criterion table (Schwarz 1978; Akaike 1974), scored on the
+/// effective sample size (see [`effective_sample_size`]):
+///
+/// ```text
+/// LL_eff = LL * n_eff / n
+/// BIC    = -2 LL_eff + p ln(n_eff)
+/// AIC    = -2 LL_eff + 2 p
+/// p      = (K - 1) + K d + K d (d + 1) / 2     (full covariances)
+/// ```
+///
+/// With `n_eff = n` these are the textbook criteria.
+pub fn score(
+    components: usize,
+    dim: usize,
+    log_likelihood: f64,
+    samples: usize,
+    effective_samples: f64,
+    iterations: usize,
+    converged: bool,
+) -> CriterionScore {
+    let p = crate::gmm::n_parameters(components, dim) as f64;
+    let ll_eff = log_likelihood * effective_samples / samples as f64;
+    CriterionScore {
+        components,
+        log_likelihood,
+        bic: -2.0 * ll_eff + p * effective_samples.ln(),
+        aic: -2.0 * ll_eff + 2.0 * p,
+        iterations,
+        converged,
+    }
+}
+
+impl CriterionScore {
+    /// The value of `criterion` for this row.
+    pub fn value(&self, criterion: Criterion) -> f64 {
+        match criterion {
+            Criterion::Bic => self.bic,
+            Criterion::Aic => self.aic,
+        }
+    }
+}
+
+/// The K with the lowest criterion value (the smaller K on exact ties).
+/// `None` for an empty table.
+pub fn choose(table: &[CriterionScore], criterion: Criterion) -> Option<usize> {
+    table
+        .iter()
+        .min_by(|a, b| {
+            a.value(criterion)
+                .total_cmp(&b.value(criterion))
+                .then(a.components.cmp(&b.components))
+        })
+        .map(|s| s.components)
+}
+
+/// Effective number of independent samples in aligned demonstrations.
+///
+/// Densely resampled trajectories are strongly autocorrelated: neighbouring
+/// rows carry almost the same information, so the textbook BIC (which assumes
+/// independent samples) keeps rewarding extra components up to the largest K
+/// tried. The remedy used here is temporal thinning through the integrated
+/// autocorrelation time: for each demonstration, the residual series is its
+/// deviation from the across-demonstration mean at the same phase (with a
+/// single demonstration: its first differences); per coordinate, the
+/// integrated autocorrelation time `tau = 1 + 2 sum_l rho(l)` is summed over
+/// lags until the first non-positive autocorrelation (Geyer's initial positive
+/// sequence); the demonstration contributes `N / tau` independent samples
+/// (tau taken as the mean over coordinates, clamped to `[1, N]`). The total is
+/// clamped to `[2, n]`.
+pub fn effective_sample_size(aligned: &crate::AlignedData) -> f64 {
+    let n_per = aligned.points_per_demo;
+    let dim = aligned.dim;
+    let n_demos = aligned.rows.len() / n_per.max(1);
+    let total = aligned.rows.len() as f64;
+    if n_demos == 0 || n_per < 4 {
+        return total.max(1.0);
+    }
+    let demo_rows = |d: usize| &aligned.rows[d * n_per..(d + 1) * n_per];
+    let mut n_eff = 0.0;
+    for d in 0..n_demos {
+        let mut tau_sum = 0.0;
+        for c in 0..dim {
+            let series: Vec<f64> = if n_demos >= 2 {
+                (0..n_per)
+                    .map(|j| {
+                        let mean = (0..n_demos).map(|e| demo_rows(e)[j][1 + c]).sum::<f64>()
+                            / n_demos as f64;
+                        demo_rows(d)[j][1 + c] - mean
+                    })
+                    .collect()
+            } else {
+                (1..n_per)
+                    .map(|j| demo_rows(d)[j][1 + c] - demo_rows(d)[j - 1][1 + c])
+                    .collect()
+            };
+            tau_sum += integrated_autocorrelation_time(&series);
+        }
+        let tau = (tau_sum / dim as f64).clamp(1.0, n_per as f64);
+        n_eff += n_per as f64 / tau;
+    }
+    n_eff.clamp(2.0_f64.min(total), total)
+}
+
+/// Integrated autocorrelation time `1 + 2 sum_{l>=1} rho(l)`, summed until the
+/// first non-positive `rho(l)`; 1 for a constant or too short series.
+pub fn integrated_autocorrelation_time(x: &[f64]) -> f64 {
+    let n = x.len();
+    if n < 3 {
+        return 1.0;
+    }
+    let mean = x.iter().sum::<f64>() / n as f64;
+    let var = x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64;
+    if !(var > 0.0) {
+        return 1.0;
+    }
+    let mut tau = 1.0;
+    for lag in 1..n - 1 {
+        let c = (0..n - lag)
+            .map(|i| (x[i] - mean) * (x[i + lag] - mean))
+            .sum::<f64>()
+            / n as f64;
+        let rho = c / var;
+        if rho <= 0.0 {
+            break;
+        }
+        tau += 2.0 * rho;
+    }
+    tau
+}

@@ -1,0 +1,129 @@
+//! Small dense helpers on flat row-major buffers, used in the hot loops of EM
+//! and GMR (dimensions are tiny: 1 + D <= 4), so that no heap allocation
+//! happens per sample.
+
+/// ln(2 pi).
+pub(crate) const LN_2PI: f64 = 1.837_877_066_409_345_5;
+
+/// In-place Cholesky factorisation of the symmetric `d x d` matrix `a`
+/// (row-major); on success the lower triangle holds L with `a = L L^T` and the
+/// strict upper triangle is zeroed. Returns `false` if `a` is not (numerically)
+/// positive definite.
+pub(crate) fn cholesky_in_place(a: &mut [f64], d: usize) -> bool {
+    for j in 0..d {
+        let mut s = a[j * d + j];
+        for k in 0..j {
+            s -= a[j * d + k] * a[j * d + k];
+        }
+        if !(s > 0.0) || !s.is_finite() {
+            return false;
+        }
+        let ljj = s.sqrt();
+        a[j * d + j] = ljj;
+        for i in (j + 1)..d {
+            let mut s = a[i * d + j];
+            for k in 0..j {
+                s -= a[i * d + k] * a[j * d + k];
+            }
+            a[i * d + j] = s / ljj;
+        }
+        for i in 0..j {
+            a[i * d + j] = 0.0;
+        }
+    }
+    true
+}
+
+/// log |A| from its Cholesky factor L.
+pub(crate) fn chol_logdet(l: &[f64], d: usize) -> f64 {
+    (0..d).map(|i| l[i * d + i].ln()).sum::<f64>() * 2.0
+}
+
+/// Solves `L z = b` in place (forward substitution), `b` becomes `z`.
+#[inline]
+pub(crate) fn forward_solve(l: &[f64], d: usize, b: &mut [f64]) {
+    for i in 0..d {
+        let mut s = b[i];
+        for k in 0..i {
+            s -= l[i * d + k] * b[k];
+        }
+        b[i] = s / l[i * d + i];
+    }
+}
+
+/// Solves `L^T z = b` in place (back substitution).
+#[inline]
+pub(crate) fn backward_solve(l: &[f64], d: usize, b: &mut [f64]) {
+    for i in (0..d).rev() {
+        let mut s = b[i];
+        for k in (i + 1)..d {
+            s -= l[k * d + i] * b[k];
+        }
+        b[i] = s / l[i * d + i];
+    }
+}
+
+/// Squared Mahalanobis distance `(x - mu)^T A^{-1} (x - mu)` given the
+/// Cholesky factor L of A; `scratch` has length >= d.
+#[inline]
+pub(crate) fn mahalanobis_sq(
+    l: &[f64],
+    d: usize,
+    x: &[f64],
+    mu: &[f64],
+    scratch: &mut [f64],
+) -> f64 {
+    let z = &mut scratch[..d];
+    for i in 0..d {
+        z[i] = x[i] - mu[i];
+    }
+    forward_solve(l, d, z);
+    z.iter().map(|v| v * v).sum()
+}
+
+/// log-sum-exp of a slice (returns -inf for an empty slice or all -inf).
+#[inline]
+pub(crate) fn log_sum_exp(v: &[f64]) -> f64 {
+    let m = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    if m == f64::NEG_INFINITY {
+        return m;
+    }
+    if m == f64::INFINITY {
+        return m;
+    }
+    m + v.iter().map(|x| (x - m).exp()).sum::<f64>().ln()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cholesky_solves() {
+        let mut a = vec![4.0, 2.0, 0.6, 2.0, 5.0, 1.0, 0.6, 1.0, 3.0];
+        let orig = a.clone();
+        assert!(cholesky_in_place(&mut a, 3));
+        // L L^T == A
+        for i in 0..3 {
+            for j in 0..3 {
+                let s: f64 = (0..3).map(|k| a[i * 3 + k] * a[j * 3 + k]).sum();
+                assert!((s - orig[i * 3 + j]).abs() < 1e-12);
+            }
+        }
+        let mut b = vec![1.0, 2.0, 3.0];
+        forward_solve(&a, 3, &mut b);
+        backward_solve(&a, 3, &mut b);
+        for i in 0..3 {
+            let s: f64 = (0..3).map(|k| orig[i * 3 + k] * b[k]).sum();
+            assert!((s - [1.0, 2.0, 3.0][i]).abs() < 1e-12);
+        }
+        let mut bad = vec![1.0, 2.0, 2.0, 1.0];
+        assert!(!cholesky_in_place(&mut bad, 2));
+    }
+
+    #[test]
+    fn lse_is_stable() {
+        assert!((log_sum_exp(&[-1000.0, -1000.0]) - (-1000.0 + 2f64.ln())).abs() < 1e-12);
+        assert_eq!(log_sum_exp(&[]), f64::NEG_INFINITY);
+    }
+}
