@@ -257,3 +257,132 @@ pub fn dtw(
     path.reverse();
     (total, path)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A curve sampled with time warp `w: [0,1] -> [0,1]`.
+    fn warped(id: &str, n: usize, dur: f64, w: impl Fn(f64) -> f64) -> Demonstration {
+        let times: Vec<f64> = (0..n).map(|i| dur * i as f64 / (n - 1) as f64).collect();
+        let pos = times
+            .iter()
+            .map(|t| {
+                let s = w(t / dur);
+                vec![0.1 * s, 0.05 * (std::f64::consts::PI * s).sin()]
+            })
+            .collect();
+        Demonstration::new(id, times, pos).unwrap()
+    }
+
+    #[test]
+    fn resample_hits_endpoints_and_interpolates() {
+        let d = Demonstration::new(
+            "a",
+            vec![0.0, 1.0, 3.0, 4.0],
+            vec![
+                vec![0.0, 0.0],
+                vec![1.0, 2.0],
+                vec![3.0, 2.0],
+                vec![4.0, 0.0],
+            ],
+        )
+        .unwrap();
+        let r = resample(&d, 5);
+        assert_eq!(&r[0..2], &[0.0, 0.0]);
+        assert_eq!(&r[8..10], &[4.0, 0.0]);
+        assert!((r[4] - 2.0).abs() < 1e-12 && (r[5] - 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn dtw_of_identical_sequences_is_the_diagonal() {
+        let a: Vec<f64> = (0..20).map(|i| (i as f64).sin()).collect();
+        let (c, path) = dtw(&a, &a, 20, 1, 3);
+        assert_eq!(c, 0.0);
+        assert_eq!(path, (0..20).map(|i| (i, i)).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn dtw_path_respects_the_band() {
+        let a: Vec<f64> = (0..50).map(|i| i as f64).collect();
+        let b: Vec<f64> = (0..50)
+            .map(|i| ((i as f64 / 49.0).powi(3)) * 49.0)
+            .collect();
+        let (_, path) = dtw(&a, &b, 50, 1, 5);
+        assert!(path.iter().all(|&(j, i)| j.abs_diff(i) <= 5));
+        assert_eq!(path[0], (0, 0));
+        assert_eq!(*path.last().unwrap(), (49, 49));
+        assert!(
+            path.windows(2)
+                .all(|w| w[1].0 >= w[0].0 && w[1].1 >= w[0].1)
+        );
+    }
+
+    #[test]
+    fn alignment_undoes_a_time_warp() {
+        let demos = vec![
+            warped("ref", 200, 2.0, |s| s),
+            warped("slow-start", 300, 3.0, |s| s * s * 0.5 + s * 0.5),
+            warped("fast", 150, 1.5, |s| s),
+        ];
+        let cfg = AlignConfig {
+            resample_points: 100,
+            window: 0.2,
+        };
+        let a = align(&demos, &cfg).unwrap();
+        assert_eq!(a.rows.len(), 300);
+        assert_eq!(a.reference, 0); // median duration 2.0
+        assert!((a.duration - 6.5 / 3.0).abs() < 1e-12);
+        // Aligned warped demo is close to the reference at every phase; the
+        // unaligned resampling is not.
+        let warped_raw = resample(&demos[1], 100);
+        let (mut aligned_err, mut raw_err) = (0.0f64, 0.0f64);
+        for j in 0..100 {
+            let r = &a.rows[j];
+            let w = &a.rows[100 + j];
+            assert!(r[0] >= 0.0 && r[0] <= 1.0 && r[0] == w[0]);
+            aligned_err = aligned_err.max((r[1] - w[1]).abs());
+            raw_err = raw_err.max((r[1] - warped_raw[2 * j]).abs());
+        }
+        assert!(
+            aligned_err < 0.4 * raw_err,
+            "aligned {aligned_err} raw {raw_err}"
+        );
+        assert!(a.dtw_costs[1] > 0.0 && a.dtw_costs[0] == 0.0);
+    }
+
+    #[test]
+    fn config_is_validated() {
+        let d = vec![warped("a", 10, 1.0, |s| s)];
+        assert!(
+            align(
+                &d,
+                &AlignConfig {
+                    resample_points: 2,
+                    window: 0.1
+                }
+            )
+            .is_err()
+        );
+        assert!(
+            align(
+                &d,
+                &AlignConfig {
+                    resample_points: 50,
+                    window: 0.0
+                }
+            )
+            .is_err()
+        );
+        assert!(
+            align(
+                &d,
+                &AlignConfig {
+                    resample_points: 50,
+                    window: f64::NAN
+                }
+            )
+            .is_err()
+        );
+    }
+}

@@ -228,3 +228,87 @@ pub fn validate_set(demos: &[Demonstration]) -> Result<usize, LearnError> {
 pub fn benchmark_rows(demos: &[Demonstration]) -> Vec<Vec<f64>> {
     demos.iter().flat_map(|d| d.normalised_rows()).collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pos(n: usize) -> Vec<Vec<f64>> {
+        (0..n).map(|i| vec![i as f64, 0.5 * i as f64]).collect()
+    }
+
+    #[test]
+    fn valid_demo_builds() {
+        let d = Demonstration::new("a", vec![0.0, 0.1, 0.2, 0.4], pos(4)).unwrap();
+        assert_eq!((d.dim(), d.len()), (2, 4));
+        assert_eq!(d.position(3), &[3.0, 1.5]);
+        assert!((d.duration() - 0.4).abs() < 1e-15);
+        let r = d.normalised_rows();
+        assert_eq!(r[0][0], 0.0);
+        assert_eq!(r[3][0], 1.0);
+        assert!((r[1][0] - 0.25).abs() < 1e-15);
+    }
+
+    #[test]
+    fn errors_name_demo_sample_and_problem() {
+        let e = Demonstration::new("d7", vec![0.0, 0.1, 0.1, 0.3], pos(4)).unwrap_err();
+        assert!(
+            matches!(&e, LearnError::InvalidSample { demo, index: 2, .. } if demo == "d7"),
+            "{e}"
+        );
+        assert!(e.to_string().contains("strictly increase"), "{e}");
+
+        let mut p = pos(4);
+        p[1][1] = f64::NAN;
+        let e = Demonstration::new("d", vec![0.0, 0.1, 0.2, 0.3], p).unwrap_err();
+        assert!(
+            matches!(e, LearnError::InvalidSample { index: 1, .. }),
+            "{e}"
+        );
+
+        let e = Demonstration::new("d", vec![0.0, f64::INFINITY, 0.2, 0.3], pos(4)).unwrap_err();
+        assert!(
+            matches!(e, LearnError::InvalidSample { index: 1, .. }),
+            "{e}"
+        );
+
+        let mut p = pos(4);
+        p[2].push(1.0);
+        let e = Demonstration::new("d", vec![0.0, 0.1, 0.2, 0.3], p).unwrap_err();
+        assert!(
+            matches!(e, LearnError::InvalidSample { index: 2, .. }),
+            "{e}"
+        );
+
+        let e = Demonstration::new("d", vec![0.0, 0.1, 0.2], pos(3)).unwrap_err();
+        assert!(e.to_string().contains("at least 4"), "{e}");
+
+        let e = Demonstration::new("d", vec![0.0, 0.1, 0.2, 0.3], vec![vec![1.0]; 4]).unwrap_err();
+        assert!(e.to_string().contains("2-D"), "{e}");
+
+        let e = Demonstration::new("d", vec![0.0, 0.1, 0.2, 0.3], pos(5)).unwrap_err();
+        assert!(matches!(e, LearnError::InvalidDemonstration { .. }), "{e}");
+    }
+
+    #[test]
+    fn set_validation() {
+        assert!(validate_set(&[]).is_err());
+        let a = Demonstration::new("a", vec![0.0, 0.1, 0.2, 0.3], pos(4)).unwrap();
+        let b = Demonstration::new("b", vec![0.0, 0.1, 0.2, 0.3], vec![vec![0.0, 0.0, 0.0]; 4])
+            .unwrap();
+        assert_eq!(validate_set(std::slice::from_ref(&a)).unwrap(), 2);
+        let e = validate_set(&[a.clone(), b]).unwrap_err();
+        assert!(e.to_string().contains("demonstration b is 3-D"), "{e}");
+        let many = vec![a; MAX_DEMONSTRATIONS + 1];
+        assert!(validate_set(&many).is_err());
+    }
+
+    #[test]
+    fn serde_revalidates() {
+        let a = Demonstration::new("a", vec![0.0, 0.1, 0.2, 0.3], pos(4)).unwrap();
+        let s = serde_json::to_string(&a).unwrap();
+        assert_eq!(serde_json::from_str::<Demonstration>(&s).unwrap(), a);
+        let bad = s.replace("0.2", "0.05");
+        assert!(serde_json::from_str::<Demonstration>(&bad).is_err());
+    }
+}

@@ -185,8 +185,12 @@ impl Gmm {
                 "weights sum to {sum}, expected 1"
             )));
         }
-        for c in &mut components {
-            c.weight /= sum;
+        // Renormalise only beyond rounding noise, so that a serialised model
+        // reads back bit-identical.
+        if (sum - 1.0).abs() > 1e-14 {
+            for c in &mut components {
+                c.weight /= sum;
+            }
         }
         Ok(Self { components })
     }
@@ -829,4 +833,215 @@ pub struct FitReport {
     /// Components re-seeded because they lost all their mass (summed over iterations).
     #[serde(default)]
     pub reseeded: usize,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::Rng;
+
+    fn comp(w: f64, mean: &[f64], cov: &[f64]) -> Component {
+        let d = mean.len();
+        Component {
+            weight: w,
+            mean: DVector::from_column_slice(mean),
+            covariance: DMatrix::from_row_slice(d, d, cov),
+        }
+    }
+
+    fn blobs(n: usize, seed: u64) -> Vec<Vec<f64>> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        (0..n)
+            .map(|i| {
+                let c = [[0.0, 0.0], [5.0, 5.0], [0.0, 6.0]][i % 3];
+                vec![
+                    c[0] + rng.random::<f64>() - 0.5,
+                    c[1] + rng.random::<f64>() - 0.5,
+                ]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn new_validates() {
+        assert!(Gmm::new(vec![]).is_err());
+        assert!(Gmm::new(vec![comp(1.0, &[0.0], &[-1.0])]).is_err());
+        assert!(Gmm::new(vec![comp(0.5, &[0.0], &[1.0])]).is_err());
+        assert!(Gmm::new(vec![comp(1.0, &[0.0, 0.0], &[1.0, 0.5, 0.4, 1.0])]).is_err());
+        assert!(Gmm::new(vec![comp(1.0, &[0.0, 0.0], &[1.0, 2.0, 2.0, 1.0])]).is_err());
+        assert!(
+            Gmm::new(vec![
+                comp(0.5, &[0.0], &[1.0]),
+                comp(0.5, &[0.0, 1.0], &[1.0, 0.0, 0.0, 1.0])
+            ])
+            .is_err()
+        );
+        assert!(Gmm::new(vec![comp(1.0, &[f64::NAN], &[1.0])]).is_err());
+        let g = Gmm::new(vec![
+            comp(0.3 + 1e-8, &[0.0], &[1.0]),
+            comp(0.7, &[1.0], &[2.0]),
+        ])
+        .unwrap();
+        let s: f64 = g.components().iter().map(|c| c.weight).sum();
+        assert!((s - 1.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn log_pdf_matches_closed_form() {
+        // 2-D Gaussian: log N = -ln(2 pi) - ln|S|/2 - maha/2.
+        let g = Gmm::new(vec![comp(1.0, &[1.0, 2.0], &[2.0, 0.3, 0.3, 1.0])]).unwrap();
+        let x = DVector::from_column_slice(&[0.5, 2.5]);
+        let det: f64 = 2.0 * 1.0 - 0.09;
+        let (dx, dy) = (-0.5, 0.5);
+        let maha = (1.0 * dx * dx - 2.0 * 0.3 * dx * dy + 2.0 * dy * dy) / det;
+        let expect = -(2.0 * std::f64::consts::PI).ln() - 0.5 * det.ln() - 0.5 * maha;
+        assert!((g.log_pdf(&x) - expect).abs() < 1e-12);
+        // Mixture = log of weighted sum.
+        let g2 = Gmm::new(vec![comp(0.25, &[0.0], &[1.0]), comp(0.75, &[3.0], &[0.5])]).unwrap();
+        let x = DVector::from_column_slice(&[1.0]);
+        let n = |m: f64, v: f64| {
+            (-(1.0 - m) * (1.0 - m) / (2.0 * v)).exp() / (2.0 * std::f64::consts::PI * v).sqrt()
+        };
+        assert!((g2.log_pdf(&x) - (0.25 * n(0.0, 1.0) + 0.75 * n(3.0, 0.5)).ln()).abs() < 1e-12);
+        let r = g2.responsibilities(&x);
+        assert!(
+            (r[0] - 0.25 * n(0.0, 1.0) / (0.25 * n(0.0, 1.0) + 0.75 * n(3.0, 0.5))).abs() < 1e-12
+        );
+        // Far away: log domain keeps it finite.
+        let far = DVector::from_column_slice(&[1e4]);
+        assert!(g2.log_pdf(&far).is_finite());
+        let r = g2.responsibilities(&far);
+        assert!((r.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn fit_recovers_blobs() {
+        let data = blobs(300, 1);
+        let (g, rep) = GmmParams::new(3)
+            .n_init(2)
+            .fit(&data, &mut |_, _| {})
+            .unwrap();
+        assert!(rep.converged);
+        let mut means: Vec<(f64, f64)> = g
+            .components()
+            .iter()
+            .map(|c| (c.mean[0], c.mean[1]))
+            .collect();
+        means.sort_by(|a, b| (a.0 + a.1).total_cmp(&(b.0 + b.1)));
+        for (m, e) in means.iter().zip([(0.0, 0.0), (0.0, 6.0), (5.0, 5.0)]) {
+            assert!(
+                (m.0 - e.0).abs() < 0.15 && (m.1 - e.1).abs() < 0.15,
+                "{means:?}"
+            );
+        }
+        for c in g.components() {
+            assert!((c.weight - 1.0 / 3.0).abs() < 0.01);
+            // uniform(-0.5, 0.5) variance = 1/12
+            assert!((c.covariance[(0, 0)] - 1.0 / 12.0).abs() < 0.03);
+        }
+        assert!(
+            (g.log_likelihood(&data) - rep.log_likelihood).abs() < 1e-9 * rep.log_likelihood.abs()
+        );
+    }
+
+    #[test]
+    fn too_many_components_says_what_to_change() {
+        let data: Vec<Vec<f64>> = (0..20).map(|i| vec![(i % 9) as f64, 0.0]).collect();
+        let e = GmmParams::new(12).fit(&data, &mut |_, _| {}).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "invalid parameter components: K=12 exceeds the 9 distinct samples; lower K"
+        );
+        assert!(GmmParams::new(0).fit(&data, &mut |_, _| {}).is_err());
+        assert!(
+            GmmParams::new(2)
+                .tolerance(-1.0)
+                .fit(&data, &mut |_, _| {})
+                .is_err()
+        );
+        assert!(
+            GmmParams::new(2)
+                .reg_covar(f64::NAN)
+                .fit(&data, &mut |_, _| {})
+                .is_err()
+        );
+        assert!(GmmParams::new(2).fit(&[], &mut |_, _| {}).is_err());
+        assert!(
+            GmmParams::new(1)
+                .fit(&[vec![0.0, f64::NAN]], &mut |_, _| {})
+                .is_err()
+        );
+        assert!(
+            GmmParams::new(1)
+                .fit(&[vec![0.0, 1.0], vec![0.0]], &mut |_, _| {})
+                .is_err()
+        );
+    }
+
+    #[test]
+    fn duplicated_points_do_not_break_em() {
+        // Exactly as many distinct points as components: every component
+        // collapses onto a point; the ridge keeps covariances SPD.
+        let mut data = vec![vec![0.0, 0.0]; 10];
+        data.extend(vec![vec![1.0, 1.0]; 10]);
+        let (g, rep) = GmmParams::new(2).fit(&data, &mut |_, _| {}).unwrap();
+        assert!(rep.log_likelihood.is_finite());
+        for c in g.components() {
+            assert!((c.covariance[(0, 0)] - 1e-6).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn empty_component_is_reseeded() {
+        // A start with one component far from all data: it gets no mass.
+        let data = blobs(90, 3);
+        let init = Gmm::new(vec![
+            comp(0.5, &[2.0, 3.0], &[20.0, 0.0, 0.0, 20.0]),
+            comp(0.5, &[1e4, 1e4], &[1e-4, 0.0, 0.0, 1e-4]),
+        ])
+        .unwrap();
+        let (g, rep) = GmmParams::new(2)
+            .fit_from(&init, &data, &mut |_, _| {})
+            .unwrap();
+        assert!(rep.reseeded >= 1, "{rep:?}");
+        assert!(g.components().iter().all(|c| c.mean[0] < 100.0));
+    }
+
+    #[test]
+    fn fit_from_continues_from_a_model() {
+        let data = blobs(300, 5);
+        let (g, rep) = GmmParams::new(3).fit(&data, &mut |_, _| {}).unwrap();
+        // Warm start from the converged model: converges at once, same LL.
+        let (g2, rep2) = GmmParams::new(3)
+            .fit_from(&g, &data, &mut |_, _| {})
+            .unwrap();
+        assert!(rep2.iterations <= 2, "{rep2:?}");
+        assert!(rep2.log_likelihood >= rep.log_likelihood - 1e-6 * rep.log_likelihood.abs());
+        assert_eq!(g2.n_components(), 3);
+        assert!(
+            GmmParams::new(3)
+                .fit_from(&g, &vec![vec![0.0, 0.0, 0.0]; 5], &mut |_, _| {})
+                .is_err()
+        );
+    }
+
+    #[test]
+    fn parameter_count() {
+        assert_eq!(n_parameters(1, 1), 2);
+        assert_eq!(n_parameters(6, 3), 5 + 18 + 36);
+        assert_eq!(n_parameters(3, 4), 2 + 12 + 30);
+    }
+
+    #[test]
+    fn serde_round_trip_and_validation() {
+        let g = Gmm::new(vec![
+            comp(0.4, &[0.0, 1.0], &[1.0, 0.2, 0.2, 0.5]),
+            comp(0.6, &[2.0, 1.0], &[0.3, 0.0, 0.0, 0.5]),
+        ])
+        .unwrap();
+        let s = serde_json::to_string(&g).unwrap();
+        assert_eq!(serde_json::from_str::<Gmm>(&s).unwrap(), g);
+        let bad = s.replace("0.3", "-0.3");
+        assert!(serde_json::from_str::<Gmm>(&bad).is_err());
+    }
 }

@@ -323,3 +323,154 @@ impl Gmm {
         plan.predict_many_into(phases, means, covs);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Component;
+
+    fn model() -> Gmm {
+        let c = |w: f64, m: [f64; 3], s: [f64; 9]| Component {
+            weight: w,
+            mean: DVector::from_column_slice(&m),
+            covariance: DMatrix::from_row_slice(3, 3, &s),
+        };
+        Gmm::new(vec![
+            c(
+                0.3,
+                [0.1, 0.0, 0.0],
+                [
+                    0.01, 0.002, 0.001, 0.002, 0.004, 0.0005, 0.001, 0.0005, 0.003,
+                ],
+            ),
+            c(
+                0.5,
+                [0.5, 0.05, 0.02],
+                [
+                    0.02, -0.003, 0.002, -0.003, 0.005, -0.001, 0.002, -0.001, 0.004,
+                ],
+            ),
+            c(
+                0.2,
+                [0.9, 0.1, 0.0],
+                [0.01, 0.001, 0.0, 0.001, 0.002, 0.0, 0.0, 0.0, 0.001],
+            ),
+        ])
+        .unwrap()
+    }
+
+    /// Straight from Eq. 5-7 with nalgebra inverses, for comparison.
+    fn naive(
+        g: &Gmm,
+        inputs: &[usize],
+        outputs: &[usize],
+        x: &[f64],
+    ) -> (DVector<f64>, DMatrix<f64>) {
+        let sub = |m: &DMatrix<f64>, r: &[usize], c: &[usize]| {
+            DMatrix::from_fn(r.len(), c.len(), |i, j| m[(r[i], c[j])])
+        };
+        let xv = DVector::from_column_slice(x);
+        let mut logw = vec![];
+        let mut mus = vec![];
+        let mut covs = vec![];
+        for c in g.components() {
+            let sii = sub(&c.covariance, inputs, inputs);
+            let soi = sub(&c.covariance, outputs, inputs);
+            let soo = sub(&c.covariance, outputs, outputs);
+            let inv = sii.clone().try_inverse().unwrap();
+            let mi = DVector::from_iterator(inputs.len(), inputs.iter().map(|&i| c.mean[i]));
+            let mo = DVector::from_iterator(outputs.len(), outputs.iter().map(|&i| c.mean[i]));
+            let dx = &xv - &mi;
+            let maha = (dx.transpose() * &inv * &dx)[(0, 0)];
+            logw.push(
+                c.weight.ln()
+                    - 0.5 * (inputs.len() as f64 * LN_2PI + sii.determinant().ln())
+                    - 0.5 * maha,
+            );
+            mus.push(&mo + &soi * &inv * &dx);
+            covs.push(&soo - &soi * &inv * soi.transpose());
+        }
+        let lse = log_sum_exp(&logw);
+        let h: Vec<f64> = logw.iter().map(|v| (v - lse).exp()).collect();
+        let q = outputs.len();
+        let mut mu = DVector::zeros(q);
+        let mut s = DMatrix::zeros(q, q);
+        for k in 0..h.len() {
+            mu += h[k] * &mus[k];
+            s += h[k] * (&covs[k] + &mus[k] * mus[k].transpose());
+        }
+        s -= &mu * mu.transpose();
+        (mu, s)
+    }
+
+    #[test]
+    fn matches_the_textbook_formula() {
+        let g = model();
+        for (inp, out) in [
+            (vec![0], vec![1, 2]),
+            (vec![0, 2], vec![1]),
+            (vec![1], vec![0, 2]),
+        ] {
+            let qs: Vec<Vec<f64>> = (0..7)
+                .map(|j| {
+                    inp.iter()
+                        .map(|&i| -0.1 + 0.2 * j as f64 + 0.01 * i as f64)
+                        .collect()
+                })
+                .collect();
+            let got = g.conditional(&inp, &out, &qs);
+            for (c, x) in got.iter().zip(&qs) {
+                let (m, s) = naive(&g, &inp, &out, x);
+                assert!((&c.mean - &m).amax() < 1e-12, "{} vs {}", c.mean, m);
+                assert!(
+                    (&c.covariance - &s).amax() < 1e-10,
+                    "{} vs {}",
+                    c.covariance,
+                    s
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn flat_and_struct_variants_agree() {
+        let g = model();
+        let phases: Vec<f64> = (0..50).map(|i| i as f64 / 49.0).collect();
+        let a = g.regress_phase(&phases);
+        let (mut m, mut c) = (Vec::new(), Vec::new());
+        g.regress_phase_into(&phases, &mut m, &mut c);
+        assert_eq!(m.len(), 100);
+        assert_eq!(c.len(), 200);
+        for (j, cond) in a.iter().enumerate() {
+            assert_eq!(cond.mean.as_slice(), &m[2 * j..2 * j + 2]);
+            for r in 0..2 {
+                for t in 0..2 {
+                    assert_eq!(cond.covariance[(r, t)], c[4 * j + 2 * r + t]);
+                }
+            }
+            assert_eq!(cond.covariance[(0, 1)], cond.covariance[(1, 0)]);
+        }
+    }
+
+    #[test]
+    fn far_queries_stay_finite() {
+        let g = model();
+        for c in g.regress_phase(&[-100.0, 100.0]) {
+            assert!(c.mean.iter().all(|v| v.is_finite()));
+            assert!(c.covariance.iter().all(|v| v.is_finite()));
+        }
+    }
+
+    #[test]
+    fn invalid_splits_are_rejected() {
+        let g = model();
+        assert!(GmrPlan::new(&g, &[0], &[0]).is_err());
+        assert!(GmrPlan::new(&g, &[0], &[3]).is_err());
+        assert!(GmrPlan::new(&g, &[], &[1]).is_err());
+        let p = GmrPlan::new(&g, &[0, 1], &[2]).unwrap();
+        assert_eq!(
+            (p.n_inputs(), p.n_outputs(), p.inputs()),
+            (2, 1, &[0usize, 1][..])
+        );
+    }
+}

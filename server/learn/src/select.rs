@@ -168,3 +168,48 @@ pub fn integrated_autocorrelation_time(x: &[f64]) -> f64 {
     }
     tau
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn textbook_criteria_when_n_eff_is_n() {
+        // K=2, d=2: p = 1 + 4 + 6 = 11.
+        let s = score(2, 2, -100.0, 50, 50.0, 7, true);
+        assert!((s.bic - (200.0 + 11.0 * 50f64.ln())).abs() < 1e-12);
+        assert!((s.aic - (200.0 + 22.0)).abs() < 1e-12);
+        // Thinned: LL scaled by n_eff / n.
+        let t = score(2, 2, -100.0, 50, 10.0, 7, true);
+        assert!((t.bic - (40.0 + 11.0 * 10f64.ln())).abs() < 1e-12);
+    }
+
+    #[test]
+    fn choose_lowest_then_smallest_k() {
+        let row = |k, bic, aic| CriterionScore {
+            components: k,
+            log_likelihood: 0.0,
+            bic,
+            aic,
+            iterations: 1,
+            converged: true,
+        };
+        let t = vec![row(1, 5.0, 1.0), row(2, 3.0, 2.0), row(3, 3.0, 0.5)];
+        assert_eq!(choose(&t, Criterion::Bic), Some(2));
+        assert_eq!(choose(&t, Criterion::Aic), Some(3));
+        assert_eq!(choose(&[], Criterion::Bic), None);
+    }
+
+    #[test]
+    fn autocorrelation_time() {
+        // Alternating series: rho(1) < 0, tau = 1.
+        let alt: Vec<f64> = (0..100)
+            .map(|i| if i % 2 == 0 { 1.0 } else { -1.0 })
+            .collect();
+        assert_eq!(integrated_autocorrelation_time(&alt), 1.0);
+        assert_eq!(integrated_autocorrelation_time(&[1.0; 10]), 1.0);
+        // A smooth series is strongly correlated.
+        let smooth: Vec<f64> = (0..200).map(|i| (i as f64 / 30.0).sin()).collect();
+        assert!(integrated_autocorrelation_time(&smooth) > 10.0);
+    }
+}

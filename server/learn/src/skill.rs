@@ -240,3 +240,85 @@ pub fn train(
 
 /// Largest K accepted in a selection range.
 pub const MAX_COMPONENTS: usize = 64;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn demos() -> Vec<Demonstration> {
+        (0..3)
+            .map(|d| {
+                let n = 80 + 10 * d;
+                let times: Vec<f64> = (0..n).map(|i| 0.02 * i as f64).collect();
+                let pos = (0..n)
+                    .map(|i| {
+                        let s = i as f64 / (n - 1) as f64;
+                        vec![
+                            0.12 * s + 0.002 * (d as f64 - 1.0) * (3.0 * s).sin(),
+                            0.1 * s * s + 0.03 * (std::f64::consts::PI * s).sin(),
+                        ]
+                    })
+                    .collect();
+                Demonstration::new(format!("d{d}"), times, pos).unwrap()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn train_fixed_k_and_serde_round_trip() {
+        let mut events = 0;
+        let m = train(
+            &demos(),
+            &TrainConfig {
+                components: ComponentChoice::Fixed(4),
+                ..TrainConfig::default()
+            },
+            &mut |_| events += 1,
+        )
+        .unwrap();
+        assert!(events > 2);
+        assert_eq!(m.report.components, 4);
+        assert_eq!(m.report.criterion, None);
+        assert_eq!(m.report.table.len(), 1);
+        assert_eq!(m.report.demonstration_ids, vec!["d0", "d1", "d2"]);
+        let s = serde_json::to_string(&m).unwrap();
+        let back: TrainedModel = serde_json::from_str(&s).unwrap();
+        assert_eq!(back, m);
+    }
+
+    #[test]
+    fn train_selects_and_reports_the_table() {
+        let cfg = TrainConfig {
+            components: ComponentChoice::Select {
+                criterion: Criterion::Aic,
+                min: 1,
+                max: 5,
+            },
+            ..TrainConfig::default()
+        };
+        let m = train(&demos(), &cfg, &mut |_| {}).unwrap();
+        assert_eq!(m.report.table.len(), 5);
+        assert_eq!(
+            Some(m.report.components),
+            crate::select::choose(&m.report.table, Criterion::Aic)
+        );
+        assert_eq!(m.gmm.n_components(), m.report.components);
+        // Deterministic.
+        assert_eq!(train(&demos(), &cfg, &mut |_| {}).unwrap(), m);
+    }
+
+    #[test]
+    fn bad_ranges_are_rejected() {
+        for (min, max) in [(0, 3), (4, 2), (1, 1000)] {
+            let cfg = TrainConfig {
+                components: ComponentChoice::Select {
+                    criterion: Criterion::Bic,
+                    min,
+                    max,
+                },
+                ..TrainConfig::default()
+            };
+            assert!(train(&demos(), &cfg, &mut |_| {}).is_err());
+        }
+    }
+}

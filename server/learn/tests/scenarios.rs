@@ -41,6 +41,29 @@ fn sweep_bic_selects_a_sensible_k() {
         );
     }
     println!("chosen K = {}", m.report.components);
+    // The trap this remedies: textbook BIC (n_eff = n) on the same fits.
+    let naive: Vec<_> = m
+        .report
+        .table
+        .iter()
+        .map(|s| {
+            lfd_learn::select::score(
+                s.components,
+                3,
+                s.log_likelihood,
+                m.report.samples,
+                m.report.samples as f64,
+                s.iterations,
+                s.converged,
+            )
+        })
+        .collect();
+    let naive_k = lfd_learn::select::choose(&naive, Criterion::Bic).unwrap();
+    println!(
+        "textbook BIC (n = {}) would choose K = {naive_k}",
+        m.report.samples
+    );
+    assert!(naive_k > m.report.components);
     assert!(
         m.report.components > 1 && m.report.components < 10,
         "K = {}",
