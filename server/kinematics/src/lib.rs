@@ -1,2 +1,23 @@
 //! Robot kinematics on a URDF (issue 5). Pure: parses a URDF string, no I/O.
+//!
+//! * [`RobotModel`] / [`Chain`]: the URDF tree and a base → tip serial chain,
+//!   forward kinematics ([`Chain::fk`]) and the geometric Jacobian
+//!   ([`Chain::jacobian`]).
+//! * [`Chain::ik`] / [`Chain::ik_path`]: weighted, clamping-aware damped least
+//!   squares with joint-limit avoidance and a null-space pull to a rest posture.
+//! * [`Chain::collision_shapes`]: the links' collision primitives as parry3d shapes.
+//! * [`sawyer`]: the built-in Sawyer model.
 #![warn(missing_docs)]
+
+pub mod collision;
+mod error;
+pub mod ik;
+mod model;
+pub mod sawyer;
+
+pub use collision::{PlacedShape, distance, signed_distance};
+pub use error::KinematicsError;
+pub use ik::{IkOptions, IkSolution, IkTarget, OrientationTarget};
+pub use model::{Chain, Joint, JointKind, JointLimits, Link, Primitive, RobotModel};
+pub use nalgebra;
+pub use parry3d_f64;
