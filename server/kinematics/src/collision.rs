@@ -27,10 +27,17 @@ pub fn primitive_shape(origin: &Isometry3<f64>, prim: &Primitive) -> (Isometry3<
         UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
     );
     match *prim {
-        Primitive::Box(s) => (*origin, SharedShape::cuboid(s[0] / 2.0, s[1] / 2.0, s[2] / 2.0)),
+        Primitive::Box(s) => (
+            *origin,
+            SharedShape::cuboid(s[0] / 2.0, s[1] / 2.0, s[2] / 2.0),
+        ),
         Primitive::Sphere(r) => (*origin, SharedShape::ball(r)),
-        Primitive::Cylinder { radius, length } => (origin * y_to_z, SharedShape::cylinder(length / 2.0, radius)),
-        Primitive::Capsule { radius, length } => (*origin, SharedShape::capsule_z(length / 2.0, radius)),
+        Primitive::Cylinder { radius, length } => {
+            (origin * y_to_z, SharedShape::cylinder(length / 2.0, radius))
+        }
+        Primitive::Capsule { radius, length } => {
+            (*origin, SharedShape::capsule_z(length / 2.0, radius))
+        }
     }
 }
 
@@ -45,7 +52,11 @@ impl Chain {
             let li = model.link_index(name)?;
             for (origin, prim) in &model.links[li].collisions {
                 let (local, shape) = primitive_shape(origin, prim);
-                out.push(PlacedShape { link: name.to_string(), pose: pose * local, shape });
+                out.push(PlacedShape {
+                    link: name.to_string(),
+                    pose: pose * local,
+                    shape,
+                });
             }
         }
         Ok(out)

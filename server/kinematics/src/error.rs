@@ -15,7 +15,9 @@ pub enum KinematicsError {
         available: String,
     },
     /// The tip is not below the base in the kinematic tree.
-    #[error("link {tip:?} is not a descendant of {base:?}; choose a tip frame on the arm below the base")]
+    #[error(
+        "link {tip:?} is not a descendant of {base:?}; choose a tip frame on the arm below the base"
+    )]
     NotAChain {
         /// Base link.
         base: String,
@@ -26,7 +28,9 @@ pub enum KinematicsError {
     #[error("URDF is not a tree: {0}")]
     NotATree(String),
     /// A joint type we cannot handle on the chain.
-    #[error("joint {joint:?} of type {kind} on the chain is not supported (revolute, continuous, prismatic, fixed are)")]
+    #[error(
+        "joint {joint:?} of type {kind} on the chain is not supported (revolute, continuous, prismatic, fixed are)"
+    )]
     UnsupportedJoint {
         /// Joint name.
         joint: String,

@@ -119,10 +119,19 @@ fn task_error(
             let mut e = DVector::zeros(6);
             e.fixed_rows_mut::<3>(0).copy_from(&ep);
             e.fixed_rows_mut::<3>(3).copy_from(&(ew * wo));
-            let j = DMatrix::from_fn(6, n, |r, c| if r < 3 { jp[(r, c)] } else { wo * jw[(r - 3, c)] });
+            let j = DMatrix::from_fn(6, n, |r, c| {
+                if r < 3 {
+                    jp[(r, c)]
+                } else {
+                    wo * jw[(r - 3, c)]
+                }
+            });
             (e, j, ep.norm(), ew.norm())
         }
-        OrientationTarget::Axis { tool_axis, direction } => {
+        OrientationTarget::Axis {
+            tool_axis,
+            direction,
+        } => {
             let a = tip.rotation * tool_axis.normalize();
             let d = direction.normalize();
             let cross = a.cross(&d);
@@ -132,12 +141,21 @@ fn task_error(
                 cross.normalize() * angle
             } else if a.dot(&d) < 0.0 {
                 // Opposite: any perpendicular axis.
-                let p = if a.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+                let p = if a.x.abs() < 0.9 {
+                    Vector3::x()
+                } else {
+                    Vector3::y()
+                };
                 a.cross(&p).normalize() * std::f64::consts::PI
             } else {
                 Vector3::zeros()
             };
-            let p1 = if a.x.abs() < 0.9 { a.cross(&Vector3::x()) } else { a.cross(&Vector3::y()) }.normalize();
+            let p1 = if a.x.abs() < 0.9 {
+                a.cross(&Vector3::x())
+            } else {
+                a.cross(&Vector3::y())
+            }
+            .normalize();
             let p2 = a.cross(&p1);
             let mut e = DVector::zeros(5);
             e.fixed_rows_mut::<3>(0).copy_from(&ep);
@@ -166,7 +184,12 @@ fn limit_gradient(q: f64, l: f64, u: f64) -> f64 {
 impl Chain {
     /// Solves IK for one target from `seed` (Eq. of the module docs).
     /// `seed` outside the limits is first moved inside.
-    pub fn ik(&self, target: &IkTarget, seed: &[f64], opts: &IkOptions) -> Result<IkSolution, KinematicsError> {
+    pub fn ik(
+        &self,
+        target: &IkTarget,
+        seed: &[f64],
+        opts: &IkOptions,
+    ) -> Result<IkSolution, KinematicsError> {
         self.ik_indexed(target, seed, opts, 0)
     }
 
@@ -178,7 +201,10 @@ impl Chain {
         waypoint: usize,
     ) -> Result<IkSolution, KinematicsError> {
         if seed.len() != self.dof() {
-            return Err(KinematicsError::WrongLength { expected: self.dof(), got: seed.len() });
+            return Err(KinematicsError::WrongLength {
+                expected: self.dof(),
+                got: seed.len(),
+            });
         }
         if !target.position.iter().all(|v| v.is_finite()) {
             return Err(KinematicsError::NonFinite("IK target position"));
@@ -187,7 +213,11 @@ impl Chain {
         let limits = self.limits();
         let lo: Vec<f64> = limits.iter().map(|l| l.lower + opts.limit_margin).collect();
         let hi: Vec<f64> = limits.iter().map(|l| l.upper - opts.limit_margin).collect();
-        let mut q: Vec<f64> = seed.iter().enumerate().map(|(i, v)| v.clamp(lo[i], hi[i])).collect();
+        let mut q: Vec<f64> = seed
+            .iter()
+            .enumerate()
+            .map(|(i, v)| v.clamp(lo[i], hi[i]))
+            .collect();
         let wo = opts.orientation_weight;
         let mut prev_grad = vec![0.0_f64; n];
         let (mut pe, mut oe) = (f64::INFINITY, f64::INFINITY);
@@ -197,7 +227,12 @@ impl Chain {
             pe = pe_now;
             oe = oe_now;
             if pe <= opts.position_tolerance && oe <= opts.orientation_tolerance {
-                return Ok(IkSolution { q, position_error: pe, orientation_error: oe, iterations: it });
+                return Ok(IkSolution {
+                    q,
+                    position_error: pe,
+                    orientation_error: oe,
+                    iterations: it,
+                });
             }
             if it == opts.max_iterations {
                 break;
@@ -243,9 +278,17 @@ impl Chain {
                 // Null-space pull toward the rest posture, projected through
                 // N = I − J⁺J with the same weighted, masked pseudo-inverse.
                 let mut step = step;
-                if let Some(rest) = &opts.rest {
+                // Only while far from converged: the damped projection leaks a
+                // little into the task, which would stall the final digits.
+                let far =
+                    pe > 10.0 * opts.position_tolerance || oe > 10.0 * opts.orientation_tolerance;
+                if let (Some(rest), true) = (&opts.rest, far) {
                     let z = DVector::from_fn(n, |i, _| {
-                        if active[i] { opts.rest_gain * (rest[i] - q[i]) * winv[i] } else { 0.0 }
+                        if active[i] {
+                            opts.rest_gain * (rest[i] - q[i]) * winv[i]
+                        } else {
+                            0.0
+                        }
                     });
                     let jz = &j * &z;
                     let corr = jw.transpose() * chol.solve(&jz);

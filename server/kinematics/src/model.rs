@@ -77,7 +77,8 @@ impl Joint {
         match self.kind {
             JointKind::Fixed => self.origin,
             JointKind::Revolute | JointKind::Continuous => {
-                let r = UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_unchecked(self.axis), q);
+                let r =
+                    UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_unchecked(self.axis), q);
                 self.origin * Isometry3::from_parts(Translation3::identity(), r)
             }
             JointKind::Prismatic => self.origin * Translation3::from(self.axis * q),
@@ -117,7 +118,8 @@ fn pose(p: &urdf_rs::Pose) -> Isometry3<f64> {
 impl RobotModel {
     /// Parses URDF text (no files are read: meshes are ignored).
     pub fn from_urdf_str(urdf: &str) -> Result<Self, KinematicsError> {
-        let robot = urdf_rs::read_from_string(urdf).map_err(|e| KinematicsError::Urdf(e.to_string()))?;
+        let robot =
+            urdf_rs::read_from_string(urdf).map_err(|e| KinematicsError::Urdf(e.to_string()))?;
         let mut links: Vec<Link> = robot
             .links
             .iter()
@@ -129,13 +131,17 @@ impl RobotModel {
                     .iter()
                     .filter_map(|c| {
                         let prim = match &c.geometry {
-                            urdf_rs::Geometry::Box { size } => Primitive::Box([size[0], size[1], size[2]]),
-                            urdf_rs::Geometry::Cylinder { radius, length } => {
-                                Primitive::Cylinder { radius: *radius, length: *length }
+                            urdf_rs::Geometry::Box { size } => {
+                                Primitive::Box([size[0], size[1], size[2]])
                             }
-                            urdf_rs::Geometry::Capsule { radius, length } => {
-                                Primitive::Capsule { radius: *radius, length: *length }
-                            }
+                            urdf_rs::Geometry::Cylinder { radius, length } => Primitive::Cylinder {
+                                radius: *radius,
+                                length: *length,
+                            },
+                            urdf_rs::Geometry::Capsule { radius, length } => Primitive::Capsule {
+                                radius: *radius,
+                                length: *length,
+                            },
                             urdf_rs::Geometry::Sphere { radius } => Primitive::Sphere(*radius),
                             urdf_rs::Geometry::Mesh { .. } => return None,
                         };
@@ -145,17 +151,27 @@ impl RobotModel {
             })
             .collect();
         let index = |name: &str, links: &[Link]| -> Result<usize, KinematicsError> {
-            links.iter().position(|l| l.name == name).ok_or_else(|| KinematicsError::UnknownLink {
-                link: name.to_string(),
-                available: links.iter().map(|l| l.name.as_str()).collect::<Vec<_>>().join(", "),
-            })
+            links
+                .iter()
+                .position(|l| l.name == name)
+                .ok_or_else(|| KinematicsError::UnknownLink {
+                    link: name.to_string(),
+                    available: links
+                        .iter()
+                        .map(|l| l.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                })
         };
         let mut joints = Vec::with_capacity(robot.joints.len());
         for (ji, j) in robot.joints.iter().enumerate() {
             let parent = index(&j.parent.link, &links)?;
             let child = index(&j.child.link, &links)?;
             if links[child].parent_joint.is_some() {
-                return Err(KinematicsError::NotATree(format!("link {:?} has two parent joints", j.child.link)));
+                return Err(KinematicsError::NotATree(format!(
+                    "link {:?} has two parent joints",
+                    j.child.link
+                )));
             }
             links[child].parent_joint = Some(ji);
             let kind = match j.joint_type {
@@ -170,27 +186,42 @@ impl RobotModel {
                 }
             };
             let axis = Vector3::new(j.axis.xyz[0], j.axis.xyz[1], j.axis.xyz[2]);
-            let axis = if axis.norm() > 0.0 { axis.normalize() } else { Vector3::x() };
+            let axis = if axis.norm() > 0.0 {
+                axis.normalize()
+            } else {
+                Vector3::x()
+            };
             let (lower, upper) = match kind {
                 JointKind::Continuous => (f64::NEG_INFINITY, f64::INFINITY),
                 _ => (j.limit.lower, j.limit.upper),
             };
-            let velocity = if j.limit.velocity > 0.0 { j.limit.velocity } else { f64::INFINITY };
+            let velocity = if j.limit.velocity > 0.0 {
+                j.limit.velocity
+            } else {
+                f64::INFINITY
+            };
             joints.push(Joint {
                 name: j.name.clone(),
                 kind,
                 origin: pose(&j.origin),
                 axis,
-                limits: JointLimits { lower, upper, velocity },
+                limits: JointLimits {
+                    lower,
+                    upper,
+                    velocity,
+                },
                 parent,
                 child,
             });
             // Remember unsupported kinds by name for chain construction.
             if matches!(
                 j.joint_type,
-                urdf_rs::JointType::Floating | urdf_rs::JointType::Planar | urdf_rs::JointType::Spherical
+                urdf_rs::JointType::Floating
+                    | urdf_rs::JointType::Planar
+                    | urdf_rs::JointType::Spherical
             ) {
-                joints.last_mut().expect("just pushed").name = format!("{}\u{0}{:?}", j.name, j.joint_type);
+                joints.last_mut().expect("just pushed").name =
+                    format!("{}\u{0}{:?}", j.name, j.joint_type);
             }
         }
         // Cycle check: walking up from every link must reach a root.
@@ -201,19 +232,34 @@ impl RobotModel {
                 cur = joints[j].parent;
                 steps += 1;
                 if steps > links.len() {
-                    return Err(KinematicsError::NotATree(format!("cycle through link {:?}", links[start].name)));
+                    return Err(KinematicsError::NotATree(format!(
+                        "cycle through link {:?}",
+                        links[start].name
+                    )));
                 }
             }
         }
-        Ok(Self { name: robot.name, links, joints })
+        Ok(Self {
+            name: robot.name,
+            links,
+            joints,
+        })
     }
 
     /// Index of a link by name.
     pub fn link_index(&self, name: &str) -> Result<usize, KinematicsError> {
-        self.links.iter().position(|l| l.name == name).ok_or_else(|| KinematicsError::UnknownLink {
-            link: name.to_string(),
-            available: self.links.iter().map(|l| l.name.as_str()).collect::<Vec<_>>().join(", "),
-        })
+        self.links
+            .iter()
+            .position(|l| l.name == name)
+            .ok_or_else(|| KinematicsError::UnknownLink {
+                link: name.to_string(),
+                available: self
+                    .links
+                    .iter()
+                    .map(|l| l.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            })
     }
 }
 
@@ -243,7 +289,10 @@ impl Chain {
         let mut cur = t;
         while cur != b {
             let Some(j) = model.links[cur].parent_joint else {
-                return Err(KinematicsError::NotAChain { base: base.into(), tip: tip.into() });
+                return Err(KinematicsError::NotAChain {
+                    base: base.into(),
+                    tip: tip.into(),
+                });
             };
             path.push(j);
             cur = model.joints[j].parent;
@@ -251,17 +300,23 @@ impl Chain {
         path.reverse();
         for &j in &path {
             if let Some((name, kind)) = model.joints[j].name.split_once('\u{0}') {
-                return Err(KinematicsError::UnsupportedJoint { joint: name.into(), kind: kind.to_lowercase() });
+                return Err(KinematicsError::UnsupportedJoint {
+                    joint: name.into(),
+                    kind: kind.to_lowercase(),
+                });
             }
         }
-        let actuated: Vec<usize> =
-            (0..path.len()).filter(|&i| model.joints[path[i]].kind != JointKind::Fixed).collect();
+        let actuated: Vec<usize> = (0..path.len())
+            .filter(|&i| model.joints[path[i]].kind != JointKind::Fixed)
+            .collect();
         // Link of each chain position: base = None, after path[i] = Some(i).
         let chain_link_pos = |link: usize| -> Option<Option<usize>> {
             if link == b {
                 return Some(None);
             }
-            path.iter().position(|&j| model.joints[j].child == link).map(Some)
+            path.iter()
+                .position(|&j| model.joints[j].child == link)
+                .map(Some)
         };
         let mut attached = Vec::new();
         for li in 0..model.links.len() {
@@ -284,7 +339,14 @@ impl Chain {
                 attached.push((li, pos, acc));
             }
         }
-        Ok(Self { model, base: b, tip: t, path, actuated, attached })
+        Ok(Self {
+            model,
+            base: b,
+            tip: t,
+            path,
+            actuated,
+            attached,
+        })
     }
 
     /// Parses `urdf` and builds the chain `base` → `tip`.
@@ -314,17 +376,26 @@ impl Chain {
 
     /// Names of the actuated joints, base to tip.
     pub fn joint_names(&self) -> Vec<String> {
-        self.actuated.iter().map(|&i| self.model.joints[self.path[i]].name.clone()).collect()
+        self.actuated
+            .iter()
+            .map(|&i| self.model.joints[self.path[i]].name.clone())
+            .collect()
     }
 
     /// Limits of the actuated joints, base to tip.
     pub fn limits(&self) -> Vec<JointLimits> {
-        self.actuated.iter().map(|&i| self.model.joints[self.path[i]].limits).collect()
+        self.actuated
+            .iter()
+            .map(|&i| self.model.joints[self.path[i]].limits)
+            .collect()
     }
 
     fn check(&self, q: &[f64]) -> Result<(), KinematicsError> {
         if q.len() != self.dof() {
-            return Err(KinematicsError::WrongLength { expected: self.dof(), got: q.len() });
+            return Err(KinematicsError::WrongLength {
+                expected: self.dof(),
+                got: q.len(),
+            });
         }
         if q.iter().any(|v| !v.is_finite()) {
             return Err(KinematicsError::NonFinite("joint value"));
@@ -354,7 +425,11 @@ impl Chain {
     /// Forward kinematics: pose of the tip in the base frame.
     pub fn fk(&self, q: &[f64]) -> Result<Isometry3<f64>, KinematicsError> {
         self.check(q)?;
-        Ok(self.path_frames(q).last().copied().unwrap_or_else(Isometry3::identity))
+        Ok(self
+            .path_frames(q)
+            .last()
+            .copied()
+            .unwrap_or_else(Isometry3::identity))
     }
 
     /// Poses of every link attached to the chain (chain links and their fixed
@@ -392,7 +467,8 @@ impl Chain {
                 }
                 _ => {
                     let p = f.translation.vector;
-                    jac.fixed_view_mut::<3, 1>(0, c).copy_from(&z.cross(&(p_tip - p)));
+                    jac.fixed_view_mut::<3, 1>(0, c)
+                        .copy_from(&z.cross(&(p_tip - p)));
                     jac.fixed_view_mut::<3, 1>(3, c).copy_from(&z);
                 }
             }

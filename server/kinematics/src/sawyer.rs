@@ -14,7 +14,9 @@ pub const BASE_FRAME: &str = "base";
 pub const TIP_FRAME: &str = "right_hand";
 
 /// The seven arm joints, base to tip.
-pub const JOINT_NAMES: [&str; 7] = ["right_j0", "right_j1", "right_j2", "right_j3", "right_j4", "right_j5", "right_j6"];
+pub const JOINT_NAMES: [&str; 7] = [
+    "right_j0", "right_j1", "right_j2", "right_j3", "right_j4", "right_j5", "right_j6",
+];
 
 /// Neutral pose (intera named_poses.yaml), also the IK rest posture.
 pub const NEUTRAL: [f64; 7] = [0.0, -1.18, 0.0, 2.18, 0.0, 0.57, 3.3161];
@@ -26,7 +28,10 @@ pub fn chain(tip: &str) -> Result<Chain, KinematicsError> {
 
 /// IK options with the neutral pose as the null-space rest posture.
 pub fn ik_options() -> IkOptions {
-    IkOptions { rest: Some(NEUTRAL.to_vec()), ..IkOptions::default() }
+    IkOptions {
+        rest: Some(NEUTRAL.to_vec()),
+        ..IkOptions::default()
+    }
 }
 
 /// Orientation of `right_hand` with the tool pointing straight down (tool z =
