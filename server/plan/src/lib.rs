@@ -7,7 +7,10 @@
 //! 2-D and 3-D share one source. Pure: no I/O, no async runtime.
 #![warn(missing_docs)]
 
+pub mod ellipse;
 pub mod error;
+pub mod eval;
+pub(crate) mod geometry;
 pub mod obstacle;
 pub mod reproduce;
 pub mod scenario;

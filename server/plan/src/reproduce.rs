@@ -1,9 +1,59 @@
 //! Reproduction and verification.
+//!
+//! The pipeline of [`reproduce`]:
+//!
+//! 1. **Reference.** The GMR mean x̂(s) (Eq. 5-7) at `steps` evenly spaced
+//!    phases s ∈ [0, 1] (t = s · duration). A new start or goal is absorbed
+//!    near the ends only: x_ref(s) = x̂(s) + w₀(s)(start − x̂(0)) + w₁(s)(goal − x̂(1)),
+//!    w₀ falling from 1 to 0 and w₁ rising from 0 to 1 over
+//!    [`Tuning::end_blend`] of the phase (quintic smoothstep). This is the
+//!    "unadjusted reference" every deviation is measured against, and the
+//!    answer of [`Method::None`].
+//! 2. **Avoidance**, by [`Method`] (see there for the maths).
+//! 3. **Verification** of the answer ([`Verification`]): the tool (a disc or
+//!    ball of `tool_radius`) is swept along every segment of the piecewise
+//!    linear path and its surface-to-surface clearance to every obstacle is
+//!    computed exactly (capsule of the segment vs obstacle with parry's
+//!    GJK/EPA, signed). Success requires clearance ≥ margin (1e-9 slack) and
+//!    the goal reached. A colliding path is never reported as a success.
+use crate::ellipse::{Ellipse, component_ellipses};
+use crate::geometry::{Geometry, V3};
 use crate::{Obstacle, PlanError};
-use lfd_learn::TrainedModel;
+use lfd_learn::{Gmm, TrainedModel};
 use serde::{Deserialize, Serialize};
 
 /// Avoidance method.
+///
+/// * [`Method::Adaptive`] (default): the paper's component adjustment
+///   (sec. 4.3) with our modified repulsion law, localisation and a final
+///   guard. Only components whose ellipse comes within d_th of an obstacle
+///   (grown by the tool radius) are moved (Fig. 2); each violated obstacle
+///   pushes all of them in one direction n_o across the path, away from it.
+///   The push is iterated until the recomputed GMR reference clears the
+///   obstacle by the margin plus a small overshoot. Because the GMR mean is
+///   linear in the spatial means (Eq. 6: ∂x̂(s)/∂μ_s,i = h_i(s)), moving the
+///   means by a_i n_o moves the reference by Σ_i h_i(s) a_i n_o. The default
+///   law of the modified APF (sec. 4.4) shares the push by the spread: a
+///   component's stiffness along n_o is 1/σ_i², σ_i² = n_oᵀ Σ_ss,i n_o, and the
+///   push that lifts the worst reference point by e with least elastic energy
+///   Σ a_i²/σ_i² is a_i = e h_i σ_i² / Σ_k h_k² σ_k². Components where the
+///   demonstrations varied (large σ) move freely; where they agreed they resist.
+///   The change is localised (faded back to the unadjusted reference over
+///   [`Tuning::fade_length`] of arc length away from the obstacles), followed
+///   by Eq. 28 with a short repulsion range, and guarded by projecting
+///   waypoints and swept segments out to margin + [`Tuning::plan_epsilon`]
+///   (start and goal pinned).
+/// * [`Method::PaperEq27`]: the paper literally: one push of each affected
+///   component mean by the negative gradient of Eq. 27,
+///   Û = ½k(1/d_min − 1/d_th)² − e^{σ_i²}. The −e^{σ_i²} term does not depend on
+///   position, so its gradient (and its contribution to the force) is zero;
+///   the push is k(1/d_min − 1/d_th)/d_min² along the direction from the
+///   obstacle to the component centre. Then GMR is recomputed and followed
+///   under Eq. 28 with the classic repulsion (Eq. 18).
+/// * [`Method::ClassicApf`]: Khatib's APF on the tool point: attraction
+///   (Eq. 14-16) to the reference point of the current time, repulsion
+///   (Eq. 17-18) from each obstacle within d_0, summed (Eq. 20-21).
+/// * [`Method::None`]: the plain GMR reference.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 pub enum Method {
     /// Component adjustment + modified APF with our default law.
@@ -67,9 +117,13 @@ pub struct ObstacleClearance {
 pub struct Verification {
     /// Collision-free with margin and at the goal.
     pub success: bool,
-    /// Minimum clearance over the swept path (negative = penetration); +inf with no obstacles.
+    /// Minimum clearance over the swept path (negative = penetration); +inf
+    /// with no obstacles (JSON: see [`crate::scenario::reproduction_json`]).
     pub min_clearance: f64,
-    /// Distance of the last waypoint from the goal.
+    /// Distance from the goal at which the method ended before the last
+    /// waypoint was pinned to the goal (0 for the adaptive method and plain
+    /// GMR, whose paths end at the goal by construction; the APF followers
+    /// can stall in a local minimum).
     pub goal_error: f64,
     /// Max deviation from the unadjusted reference.
     pub max_deviation: f64,
@@ -94,8 +148,627 @@ pub struct Reproduction {
     pub verification: Verification,
 }
 
-/// Plans a verified reproduction of `model` among `params.obstacles`.
+
+/// Constants of the planner. The defaults are fixed by reasoning about the
+/// geometry (millimetre-scale tools and margins), not fitted to scenarios.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Tuning {
+    /// d_th of sec. 4.3 beyond the tool radius: a component is affected when
+    /// its ellipse comes within this distance of an obstacle, metres.
+    pub d_th: f64,
+    /// Planned clearance beyond the margin, so that an independent check with
+    /// slightly different geometry still sees the margin kept, metres.
+    pub plan_epsilon: f64,
+    /// Overshoot of each push beyond the planned clearance, metres.
+    pub overshoot: f64,
+    /// Most push iterations.
+    pub max_iterations: usize,
+    /// Points whose clearance is below the planned one plus this are kept at
+    /// full adjustment (localisation window), metres.
+    pub window_buffer: f64,
+    /// Arc length over which the adjustment fades back to the reference, metres.
+    pub fade_length: f64,
+    /// Fraction of the phase over which a new start or goal is absorbed.
+    pub end_blend: f64,
+    /// Repulsion range of the following step (Eq. 28) beyond the planned clearance, metres.
+    pub follow_range: f64,
+    /// Passes of the final guard.
+    pub guard_passes: usize,
+    /// Classic APF: influence distance d_0 beyond the tool radius, metres.
+    pub apf_d0: f64,
+    /// Classic APF: repulsive gain k of Eq. 17-18, m⁴ per step.
+    pub apf_k: f64,
+    /// Classic APF: attractive gain η of Eq. 14-16 per sub-step (fraction of the gap closed).
+    pub apf_eta: f64,
+    /// Classic APF: sub-steps per waypoint.
+    pub apf_substeps: usize,
+    /// Largest move of an APF sub-step, metres.
+    pub apf_max_step: f64,
+    /// Paper Eq. 27: gain k (m⁴) of the single push.
+    pub eq27_k: f64,
+    /// Paper Eq. 27: largest single push, metres.
+    pub eq27_max_push: f64,
+    /// An APF follower that ends farther than this from the goal has stalled, metres.
+    pub goal_tolerance: f64,
+}
+
+impl Default for Tuning {
+    fn default() -> Self {
+        Self {
+            d_th: 0.003,
+            plan_epsilon: 5e-5,
+            overshoot: 2e-4,
+            max_iterations: 80,
+            window_buffer: 0.002,
+            fade_length: 0.015,
+            end_blend: 0.15,
+            follow_range: 3e-4,
+            guard_passes: 12,
+            apf_d0: 0.006,
+            apf_k: 2e-12,
+            apf_eta: 0.5,
+            apf_substeps: 8,
+            apf_max_step: 0.002,
+            eq27_k: 7.5e-12,
+            eq27_max_push: 0.02,
+            goal_tolerance: 0.002,
+        }
+    }
+}
+
+/// Plans a verified reproduction of `model` among `params.obstacles`
+/// with the default [`Tuning`].
 pub fn reproduce(model: &TrainedModel, params: &ReproduceParams) -> Result<Reproduction, PlanError> {
-    let _ = (model, params);
-    todo!("issue 3")
+    reproduce_with(model, params, &Tuning::default())
+}
+
+/// Largest number of waypoints accepted.
+pub const MAX_STEPS: usize = 100_000;
+
+fn check_point(name: &'static str, v: &Option<Vec<f64>>, dim: usize) -> Result<(), PlanError> {
+    if let Some(v) = v {
+        if v.len() != dim {
+            return Err(PlanError::InvalidParameter { name, problem: format!("expected {dim} numbers (the skill is {dim}-D), got {}", v.len()) });
+        }
+        if v.iter().any(|x| !x.is_finite()) {
+            return Err(PlanError::InvalidParameter { name, problem: "all coordinates must be finite numbers".into() });
+        }
+    }
+    Ok(())
+}
+
+/// Validates the request against the model.
+pub fn validate_params(model: &TrainedModel, params: &ReproduceParams) -> Result<(), PlanError> {
+    let dim = model.dim;
+    if dim != 2 && dim != 3 || model.gmm.dim() != dim + 1 {
+        return Err(PlanError::InvalidParameter { name: "model", problem: format!("the model must be a GMM over [phase, {dim} coordinates] with dim 2 or 3") });
+    }
+    if params.steps < 2 || params.steps > MAX_STEPS {
+        return Err(PlanError::InvalidParameter { name: "steps", problem: format!("must be between 2 and {MAX_STEPS}, got {}", params.steps) });
+    }
+    if !(params.tool_radius.is_finite() && params.tool_radius >= 0.0) {
+        return Err(PlanError::InvalidParameter { name: "tool_radius", problem: format!("must be a finite number ≥ 0 (metres), got {}", params.tool_radius) });
+    }
+    if !(params.margin.is_finite() && params.margin >= 0.0) {
+        return Err(PlanError::InvalidParameter { name: "margin", problem: format!("must be a finite number ≥ 0 (metres), got {}", params.margin) });
+    }
+    if !(params.confidence.is_finite() && params.confidence > 0.0) {
+        return Err(PlanError::InvalidParameter { name: "confidence", problem: format!("must be a finite number > 0 (standard deviations), got {}", params.confidence) });
+    }
+    check_point("start", &params.start, dim)?;
+    check_point("goal", &params.goal, dim)?;
+    for o in &params.obstacles {
+        o.validate(dim)?;
+    }
+    Ok(())
+}
+
+fn v3(p: &[f64]) -> V3 {
+    V3::from_fn(|i, _| p.get(i).copied().unwrap_or(0.0))
+}
+
+/// Quintic smoothstep on [0, 1].
+fn smooth(x: f64) -> f64 {
+    let x = x.clamp(0.0, 1.0);
+    x * x * x * (x * (x * 6.0 - 15.0) + 10.0)
+}
+
+/// Compiled obstacle with its request data.
+pub(crate) struct SceneObstacle<'a> {
+    pub(crate) obstacle: &'a Obstacle,
+    pub(crate) geom: Geometry,
+    center: V3,
+    radius: f64,
+}
+
+impl SceneObstacle<'_> {
+    /// Cheap lower bound of the distance from segment a-b to the obstacle.
+    fn segment_lower_bound(&self, a: &V3, b: &V3) -> f64 {
+        crate::geometry::point_segment_distance(&self.center, a, b) - self.radius
+    }
+    /// Cheap lower bound of the distance from point p to the obstacle.
+    fn point_lower_bound(&self, p: &V3) -> f64 {
+        (p - self.center).norm() - self.radius
+    }
+}
+
+pub(crate) fn compile<'a>(obstacles: &'a [Obstacle], dim: usize) -> Result<Vec<SceneObstacle<'a>>, PlanError> {
+    obstacles
+        .iter()
+        .map(|o| {
+            let geom = Geometry::new(o, dim).ok_or_else(|| PlanError::InvalidObstacle { id: o.id.clone(), problem: "points: degenerate convex hull".into() })?;
+            let (center, radius) = geom.bounding_ball();
+            Ok(SceneObstacle { obstacle: o, geom, center, radius })
+        })
+        .collect()
+}
+
+/// Responsibilities h_i(s) of each component for phase s (Eq. 9 on the time
+/// marginal): row j holds the K weights at phase j.
+fn phase_responsibilities(gmm: &Gmm, phases: &[f64]) -> Vec<Vec<f64>> {
+    let comps = gmm.components();
+    let pre: Vec<(f64, f64, f64)> = comps
+        .iter()
+        .map(|c| {
+            let var = c.covariance[(0, 0)].max(1e-300);
+            (c.weight.max(1e-300).ln() - 0.5 * (std::f64::consts::TAU * var).ln(), c.mean[0], var)
+        })
+        .collect();
+    phases
+        .iter()
+        .map(|&s| {
+            let l: Vec<f64> = pre.iter().map(|&(lw, m, v)| lw - 0.5 * (s - m) * (s - m) / v).collect();
+            let mx = l.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let e: Vec<f64> = l.iter().map(|x| (x - mx).exp()).collect();
+            let z: f64 = e.iter().sum();
+            e.into_iter().map(|x| x / z).collect()
+        })
+        .collect()
+}
+
+/// GMR mean at the phases, with start/goal offsets absorbed near the ends.
+fn reference_path(gmm: &Gmm, phases: &[f64], start: &V3, goal: &V3, end_blend: f64) -> (Vec<V3>, Vec<V3>) {
+    let cond = gmm.regress_phase(phases);
+    let raw: Vec<V3> = cond.iter().map(|c| v3(c.mean.as_slice())).collect();
+    let n = raw.len();
+    let ds = start - raw[0];
+    let dg = goal - raw[n - 1];
+    let eb = end_blend.max(1e-9);
+    let mut r: Vec<V3> = phases.iter().zip(&raw).map(|(&s, x)| x + ds * (1.0 - smooth(s / eb)) + dg * smooth((s - (1.0 - eb)) / eb)).collect();
+    r[0] = *start;
+    r[n - 1] = *goal;
+    (r, raw)
+}
+
+/// Plans with explicit [`Tuning`].
+pub fn reproduce_with(model: &TrainedModel, params: &ReproduceParams, tuning: &Tuning) -> Result<Reproduction, PlanError> {
+    validate_params(model, params)?;
+    let dim = model.dim;
+    let n = params.steps;
+    let scene = compile(&params.obstacles, dim)?;
+    let phases: Vec<f64> = (0..n).map(|j| j as f64 / (n - 1) as f64).collect();
+    let start = v3(params.start.as_deref().unwrap_or(&model.start));
+    let goal = v3(params.goal.as_deref().unwrap_or(&model.goal));
+    let (reference, _) = reference_path(&model.gmm, &phases, &start, &goal, tuning.end_blend);
+    let ctx = Ctx { scene: &scene, r: params.tool_radius, margin: params.margin, tuning, dim };
+
+    let (traj, adjusted, goal_error) = match params.method {
+        Method::None => (reference.clone(), vec![], 0.0),
+        Method::Adaptive => {
+            let h = phase_responsibilities(&model.gmm, &phases);
+            let ell = component_ellipses(model.gmm.components(), params.confidence);
+            let (t, a) = adaptive(&ctx, &reference, &h, &ell, model.gmm.components());
+            (t, a, 0.0)
+        }
+        Method::ClassicApf => {
+            let (t, ge) = apf_follow(&ctx, &reference, &start, &goal);
+            (t, vec![], ge)
+        }
+        Method::PaperEq27 => {
+            let ell = component_ellipses(model.gmm.components(), params.confidence);
+            let mut gmm = model.gmm.clone();
+            let mut adjusted = vec![];
+            for (i, (c, e)) in model.gmm.components().iter().zip(&ell).enumerate() {
+                let mut push = V3::zeros();
+                for o in &scene {
+                    let d = o.geom.signed_ellipse(o.obstacle, e) - params.tool_radius;
+                    let dth = tuning.d_th;
+                    if d <= dth {
+                        let dm = d.max(1e-4);
+                        let mag = tuning.eq27_k * (1.0 / dm - 1.0 / dth) / (dm * dm);
+                        let (_, u) = o.geom.signed_point(&e.center3());
+                        push += u * mag;
+                    }
+                }
+                if push.norm() > 0.0 {
+                    if push.norm() > tuning.eq27_max_push {
+                        push *= tuning.eq27_max_push / push.norm();
+                    }
+                    let mut m = c.mean.clone();
+                    for k in 0..dim {
+                        m[k + 1] += push[k];
+                    }
+                    gmm = gmm.with_mean(i, m);
+                    adjusted.push(i);
+                }
+            }
+            let (r2, _) = reference_path(&gmm, &phases, &start, &goal, tuning.end_blend);
+            let (t, ge) = apf_follow(&ctx, &r2, &start, &goal);
+            (t, adjusted, ge)
+        }
+    };
+    let verification = verify(&ctx, &traj, &reference, &start, &goal, goal_error, adjusted);
+    let wp = |p: &Vec<V3>| -> Vec<Waypoint> { p.iter().zip(&phases).map(|(x, &s)| Waypoint { t: s * model.duration, position: x.as_slice()[..dim].to_vec() }).collect() };
+    Ok(Reproduction { trajectory: wp(&traj), reference: wp(&reference), verification })
+}
+
+pub(crate) struct Ctx<'a, 'b> {
+    pub(crate) scene: &'a [SceneObstacle<'b>],
+    pub(crate) r: f64,
+    pub(crate) margin: f64,
+    pub(crate) tuning: &'a Tuning,
+    pub(crate) dim: usize,
+}
+
+impl Ctx<'_, '_> {
+    fn planned(&self) -> f64 {
+        self.margin + self.tuning.plan_epsilon
+    }
+
+    /// Clearance of the tool at p to obstacle o and the outward direction.
+    fn clearance(&self, o: &SceneObstacle, p: &V3) -> (f64, V3) {
+        let (d, n) = o.geom.signed_point(p);
+        (d - self.r, n)
+    }
+
+    /// Unit directions across the tangent t to try as push directions.
+    fn across(&self, t: &V3) -> Vec<V3> {
+        if self.dim == 2 {
+            let p = V3::new(-t.y, t.x, 0.0);
+            vec![p, -p]
+        } else {
+            // orthonormal basis of the plane ⊥ t, 16 directions
+            let a = if t.x.abs() < 0.9 { V3::x() } else { V3::y() };
+            let u = t.cross(&a).normalize();
+            let w = t.cross(&u);
+            (0..16).map(|k| {
+                let th = k as f64 * std::f64::consts::TAU / 16.0;
+                u * th.cos() + w * th.sin()
+            }).collect()
+        }
+    }
+}
+
+/// Adaptive method (see [`Method::Adaptive`]). Returns the path and the
+/// moved components.
+fn adaptive(ctx: &Ctx, reference: &[V3], h: &[Vec<f64>], ell: &[Ellipse], comps: &[lfd_learn::Component]) -> (Vec<V3>, Vec<usize>) {
+    let n = reference.len();
+    let k = comps.len();
+    let tu = ctx.tuning;
+    let planned = ctx.planned();
+    let goal_target = planned + tu.overshoot;
+    if ctx.scene.is_empty() {
+        return (reference.to_vec(), vec![]);
+    }
+    // affected components per obstacle (sec. 4.3): ellipse within d_th of the grown obstacle
+    let affected: Vec<Vec<bool>> = ctx
+        .scene
+        .iter()
+        .map(|o| {
+            ell.iter().map(|e| o.geom.signed_ellipse(o.obstacle, e) - ctx.r <= tu.d_th).collect()
+        })
+        .collect();
+    // spatial covariances Σ_ss of each component
+    let dim = ctx.dim;
+    let sig: Vec<nalgebra::Matrix3<f64>> = comps
+        .iter()
+        .map(|c| nalgebra::Matrix3::from_fn(|a, b| if a < dim && b < dim { c.covariance[(a + 1, b + 1)] } else { 0.0 }))
+        .collect();
+    // cumulative arc length along the reference (for the fade)
+    let mut arc = vec![0.0; n];
+    for j in 1..n {
+        arc[j] = arc[j - 1] + (reference[j] - reference[j - 1]).norm();
+    }
+    let mut active = vec![false; n];
+    let base_clear: Vec<Vec<f64>> = ctx.scene.iter().map(|o| reference.iter().map(|p| ctx.clearance(o, p).0).collect()).collect();
+    for j in 0..n {
+        if base_clear.iter().any(|c| c[j] < planned + tu.window_buffer) {
+            active[j] = true;
+        }
+    }
+    let window = |active: &[bool]| -> Vec<f64> {
+        // arc distance to the nearest active point, forward and backward sweeps
+        let mut dist = vec![f64::INFINITY; n];
+        let mut last: Option<usize> = None;
+        for j in 0..n {
+            if active[j] {
+                last = Some(j);
+            }
+            if let Some(l) = last {
+                dist[j] = dist[j].min(arc[j] - arc[l]);
+            }
+        }
+        last = None;
+        for j in (0..n).rev() {
+            if active[j] {
+                last = Some(j);
+            }
+            if let Some(l) = last {
+                dist[j] = dist[j].min(arc[l] - arc[j]);
+            }
+        }
+        dist.iter().map(|&d| if d.is_finite() { 1.0 - smooth(d / tu.fade_length.max(1e-9)) } else { 0.0 }).collect()
+    };
+    let mut w = window(&active);
+    let mut dmu = vec![V3::zeros(); k];
+    let mut moved = vec![false; k];
+    let mut dirs: Vec<Option<V3>> = vec![None; ctx.scene.len()];
+    let mut x = reference.to_vec();
+    let compose = |dmu: &[V3], w: &[f64], x: &mut Vec<V3>| {
+        for j in 1..n - 1 {
+            let mut d = V3::zeros();
+            if w[j] > 0.0 {
+                for i in 0..k {
+                    d += dmu[i] * h[j][i];
+                }
+            }
+            x[j] = reference[j] + d * w[j];
+        }
+    };
+    for _ in 0..tu.max_iterations {
+        compose(&dmu, &w, &mut x);
+        let mut any = false;
+        let mut grew = false;
+        for (oi, o) in ctx.scene.iter().enumerate() {
+            // worst interior point for this obstacle
+            let mut worst: Option<(usize, f64, V3)> = None;
+            for j in 1..n - 1 {
+                if w[j] == 0.0 && base_clear[oi][j] >= planned {
+                    continue; // unchanged point, known clear
+                }
+                if o.point_lower_bound(&x[j]) - ctx.r >= planned + tu.window_buffer {
+                    continue;
+                }
+                let (c, nrm) = ctx.clearance(o, &x[j]);
+                if c < planned + tu.window_buffer && !active[j] {
+                    active[j] = true;
+                    grew = true;
+                }
+                if c < planned && worst.as_ref().is_none_or(|(_, wc, _)| c < *wc) {
+                    worst = Some((j, c, nrm));
+                }
+            }
+            let Some((j, c, nrm)) = worst else { continue };
+            any = true;
+            let dir = *dirs[oi].get_or_insert_with(|| {
+                // across the path, to the side with the least to clear:
+                // minimise h_O(n) − p·n over the across directions
+                let a = j.saturating_sub(1);
+                let b = (j + 1).min(n - 1);
+                let t = reference[b] - reference[a];
+                let t = if t.norm() > 1e-12 { t.normalize() } else { V3::x() };
+                let p = reference[j];
+                ctx.across(&t)
+                    .into_iter()
+                    .map(|d| (o.geom.support_value(&d) - p.dot(&d), d))
+                    .min_by(|a, b| a.0.total_cmp(&b.0))
+                    .map(|(_, d)| d)
+                    .unwrap_or(nrm)
+            });
+            let gain = dir.dot(&nrm).max(0.25);
+            let e = (goal_target - c) / gain / w[j].max(0.05);
+            // share the push among the affected components (modified APF default law)
+            let mut cand: Vec<usize> = (0..k).filter(|&i| affected[oi][i] && h[j][i] > 1e-6).collect();
+            let mass: f64 = cand.iter().map(|&i| h[j][i]).sum();
+            if mass < 0.2 {
+                // the ellipse test missed the components active here: add the dominant one
+                let best = (0..k).max_by(|&a, &b| h[j][a].total_cmp(&h[j][b])).unwrap_or(0);
+                if !cand.contains(&best) {
+                    cand.push(best);
+                }
+            }
+            let s2: Vec<f64> = cand.iter().map(|&i| (dir.transpose() * sig[i] * dir)[(0, 0)].max(1e-12)).collect();
+            let denom: f64 = cand.iter().zip(&s2).map(|(&i, s)| h[j][i] * h[j][i] * s).sum();
+            if denom <= 0.0 {
+                continue;
+            }
+            for (&i, s) in cand.iter().zip(&s2) {
+                let a = e * h[j][i] * s / denom;
+                dmu[i] += dir * a;
+                moved[i] = true;
+            }
+        }
+        if grew {
+            w = window(&active);
+        }
+        if !any {
+            break;
+        }
+    }
+    compose(&dmu, &w, &mut x);
+    follow(ctx, &mut x);
+    guard(ctx, &mut x);
+    (x, (0..k).filter(|&i| moved[i]).collect())
+}
+
+/// Following step (Eq. 28) with a short-range repulsion: each waypoint is
+/// displaced along the outward direction by
+/// δ(c) = (c₀ − c) · (1/c − 1/c₀)/(1/c_p − 1/c₀), clipped to [0, c₀ − c],
+/// the Eq. 17 profile normalised so that a point at the planned clearance c_p
+/// is lifted to c₀ = c_p + follow_range.
+fn follow(ctx: &Ctx, x: &mut [V3]) {
+    let n = x.len();
+    let cp = ctx.planned().max(1e-6);
+    let c0 = cp + ctx.tuning.follow_range;
+    for p in x.iter_mut().take(n - 1).skip(1) {
+        for o in ctx.scene {
+            if o.point_lower_bound(p) - ctx.r >= c0 {
+                continue;
+            }
+            let (c, nrm) = ctx.clearance(o, p);
+            if c < c0 {
+                let f = if c <= cp { 1.0 } else { ((1.0 / c - 1.0 / c0) / (1.0 / cp - 1.0 / c0)).clamp(0.0, 1.0) };
+                *p += nrm * ((c0 - c) * f).max(0.0);
+            }
+        }
+    }
+}
+
+/// Final guard: project waypoints and swept segments out to the planned
+/// clearance; start and goal stay pinned.
+fn guard(ctx: &Ctx, x: &mut [V3]) {
+    let n = x.len();
+    let planned = ctx.planned();
+    let tiny = 1e-7;
+    for _ in 0..ctx.tuning.guard_passes {
+        let mut changed = false;
+        for j in 1..n - 1 {
+            for o in ctx.scene {
+                if o.point_lower_bound(&x[j]) - ctx.r >= planned {
+                    continue;
+                }
+                let (c, nrm) = ctx.clearance(o, &x[j]);
+                if c < planned {
+                    x[j] += nrm * (planned - c + tiny);
+                    changed = true;
+                }
+            }
+        }
+        for j in 0..n - 1 {
+            for o in ctx.scene {
+                if o.segment_lower_bound(&x[j], &x[j + 1]) - ctx.r >= planned {
+                    continue;
+                }
+                let (d, nrm) = o.geom.signed_segment(&x[j], &x[j + 1]);
+                let c = d - ctx.r;
+                if c < planned - 0.5 * ctx.tuning.plan_epsilon {
+                    let push = nrm * (planned - c + tiny);
+                    if j > 0 {
+                        x[j] += push;
+                    }
+                    if j + 1 < n - 1 {
+                        x[j + 1] += push;
+                    }
+                    changed = true;
+                }
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+}
+
+/// Classic APF follower (Eq. 14-21) tracking the moving reference point.
+/// Returns the path (last waypoint pinned to the goal) and the distance from
+/// the goal at which the follower ended.
+fn apf_follow(ctx: &Ctx, reference: &[V3], start: &V3, goal: &V3) -> (Vec<V3>, f64) {
+    let tu = ctx.tuning;
+    let n = reference.len();
+    let mut x = *start;
+    let mut out = Vec::with_capacity(n);
+    out.push(*start);
+    for target in reference.iter().skip(1) {
+        for _ in 0..tu.apf_substeps.max(1) {
+            // Eq. 16: attraction towards the reference point of this time
+            let mut step = (target - x) * tu.apf_eta;
+            // Eq. 18 summed over obstacles (Eq. 20-21)
+            for o in ctx.scene {
+                if o.point_lower_bound(&x) - ctx.r >= tu.apf_d0 {
+                    continue;
+                }
+                let (c, nrm) = ctx.clearance(o, &x);
+                if c < tu.apf_d0 {
+                    let c = c.max(1e-4);
+                    step += nrm * (tu.apf_k * (1.0 / c - 1.0 / tu.apf_d0) / (c * c));
+                }
+            }
+            let len = step.norm();
+            if len > tu.apf_max_step {
+                step *= tu.apf_max_step / len;
+            }
+            x += step;
+        }
+        out.push(x);
+    }
+    let ge = (x - goal).norm();
+    out[n - 1] = *goal;
+    (out, ge)
+}
+
+/// Verifies a path: swept clearance per obstacle, goal error, deviation from
+/// the reference (point by point at the same times), success and reason.
+pub(crate) fn verify(ctx: &Ctx, traj: &[V3], reference: &[V3], start: &V3, goal: &V3, goal_error: f64, adjusted: Vec<usize>) -> Verification {
+    let n = traj.len();
+    let mut clearances = Vec::with_capacity(ctx.scene.len());
+    let mut min_clearance = f64::INFINITY;
+    let mut reasons: Vec<String> = vec![];
+    let mut worst_segment = vec![0usize; ctx.scene.len()];
+    for (oi, o) in ctx.scene.iter().enumerate() {
+        // exact signed swept clearance, segments visited by increasing lower bound
+        let mut lb: Vec<(f64, usize)> = (0..n.saturating_sub(1)).map(|j| (o.segment_lower_bound(&traj[j], &traj[j + 1]), j)).collect();
+        if n == 1 {
+            lb.push((o.point_lower_bound(&traj[0]), 0));
+        }
+        lb.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut best = f64::INFINITY;
+        for (l, j) in lb {
+            if l - ctx.r >= best {
+                break;
+            }
+            let b = if n == 1 { traj[0] } else { traj[j + 1] };
+            let (d, _) = o.geom.signed_segment(&traj[j], &b);
+            if d - ctx.r < best {
+                best = d - ctx.r;
+                worst_segment[oi] = j;
+            }
+        }
+        min_clearance = min_clearance.min(best);
+        clearances.push(ObstacleClearance { obstacle_id: o.obstacle.id.clone(), clearance: best });
+    }
+    let slack = 1e-9;
+    for (oi, o) in ctx.scene.iter().enumerate() {
+        let (cg, _) = ctx.clearance(o, goal);
+        if cg < ctx.margin - slack {
+            reasons.push(format!(
+                "goal is inside obstacle {} grown by tool radius + margin (clearance {:.6} m < margin {:.6} m): move the goal or the obstacle",
+                o.obstacle.id, cg, ctx.margin
+            ));
+        }
+        let (cs, _) = ctx.clearance(o, start);
+        if cs < ctx.margin - slack {
+            reasons.push(format!("start is inside obstacle {} grown by tool radius + margin (clearance {:.6} m < margin {:.6} m)", o.obstacle.id, cs, ctx.margin));
+        }
+        let c = clearances[oi].clearance;
+        if c < ctx.margin - slack {
+            let what = if c < 0.0 { "collision with" } else { "margin not kept to" };
+            reasons.push(format!("{what} obstacle {}: swept clearance {:.6} m < margin {:.6} m on segment {}", o.obstacle.id, c, ctx.margin, worst_segment[oi]));
+        }
+    }
+    let end_error = (traj[n - 1] - goal).norm();
+    let goal_error = goal_error.max(end_error);
+    if goal_error > ctx.tuning.goal_tolerance || end_error > 1e-12 {
+        reasons.push(format!("goal not reached: the path ended {goal_error:.6} m from the goal (local minimum of the potential field)"));
+    }
+    let mut max_dev: f64 = 0.0;
+    let mut sum2 = 0.0;
+    for (a, b) in traj.iter().zip(reference) {
+        let d = (a - b).norm();
+        max_dev = max_dev.max(d);
+        sum2 += d * d;
+    }
+    let success = reasons.is_empty() && traj.iter().all(|p| p.iter().all(|v| v.is_finite()));
+    if !success && reasons.is_empty() {
+        reasons.push("path has non-finite coordinates".into());
+    }
+    Verification {
+        success,
+        min_clearance,
+        goal_error,
+        max_deviation: max_dev,
+        rms_deviation: (sum2 / n as f64).sqrt(),
+        adjusted_components: adjusted,
+        reason: if success { None } else { Some(reasons.join("; ")) },
+        clearances,
+    }
 }
