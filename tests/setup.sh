@@ -13,7 +13,7 @@ APT=(
   # PostgreSQL server (fleet store e2e, issue 7)
   postgresql
   # containers (issue 6)
-  podman runc containernetworking-plugins iptables catatonit mmdebstrap
+  podman runc containernetworking-plugins iptables catatonit mmdebstrap docker-compose
 )
 missing=()
 for p in "${APT[@]}"; do

@@ -1,0 +1,70 @@
+# lfd-server container image.
+#
+#   docker build -f deploy/Dockerfile -t lfd-server .          (from the repository root)
+#   podman build --format docker -f deploy/Dockerfile -t lfd-server .
+#
+# Stage "build" compiles the server in release mode; the last stage (the default target)
+# is a slim Debian with just the binary, run as a non-root user. The stage
+# "sawyer-bridge" (`--target sawyer-bridge`) builds the robot bridge instead; it is
+# skipped when building the default target.
+# Plain Dockerfile syntax plus BuildKit cache mounts, which docker (BuildKit) and
+# podman/buildah both understand.
+
+ARG RUST_IMAGE=docker.io/library/rust:1.95-slim-bookworm
+ARG RUNTIME_IMAGE=docker.io/library/debian:bookworm-slim
+
+# ---- build: the workspace, only the lfd-server binary -----------------------------
+FROM ${RUST_IMAGE} AS build
+WORKDIR /src
+COPY . .
+# The cache mounts keep downloaded crates and compiled dependencies between builds on
+# one machine; the binary is copied out of the cached target dir into the layer.
+RUN --mount=type=cache,target=/usr/local/cargo/registry \
+    --mount=type=cache,target=/src/target \
+    cargo build --release --locked -p lfd-service --bin lfd-server \
+ && install -D -m 0755 target/release/lfd-server /out/lfd-server
+
+# ---- bridge build (only for --target sawyer-bridge) --------------------------------
+FROM ${RUST_IMAGE} AS bridge-build
+WORKDIR /src
+COPY . .
+RUN --mount=type=cache,target=/usr/local/cargo/registry \
+    --mount=type=cache,target=/src/target \
+    cargo build --release --locked -p sawyer-bridge --bin sawyer-bridge \
+ && install -D -m 0755 target/release/sawyer-bridge /out/sawyer-bridge
+
+# ---- sawyer-bridge runtime (optional) ---------------------------------------------
+FROM ${RUNTIME_IMAGE} AS sawyer-bridge
+RUN useradd --system --uid 10001 --user-group --no-create-home --home-dir /nonexistent \
+      --shell /usr/sbin/nologin lfd
+COPY --from=bridge-build /out/sawyer-bridge /usr/local/bin/sawyer-bridge
+USER 10001:10001
+ENTRYPOINT ["/usr/local/bin/sawyer-bridge"]
+CMD ["--help"]
+
+# ---- lfd-server runtime (default target) ------------------------------------------
+FROM ${RUNTIME_IMAGE} AS lfd-server
+LABEL org.opencontainers.image.title="lfd-server" \
+      org.opencontainers.image.description="gRPC service that learns reaching skills from demonstrations (GMM/GMR) and reproduces them around obstacles" \
+      org.opencontainers.image.licenses="Apache-2.0"
+# Fixed numeric ids, so Kubernetes can check runAsNonRoot and set fsGroup.
+RUN useradd --system --uid 10001 --user-group --no-create-home --home-dir /var/lib/lfd \
+      --shell /usr/sbin/nologin lfd \
+ && mkdir -p /var/lib/lfd \
+ && chown 10001:10001 /var/lib/lfd \
+ && chmod 0750 /var/lib/lfd
+COPY --from=build /out/lfd-server /usr/local/bin/lfd-server
+ENV LFD_LISTEN=0.0.0.0:50051 \
+    LFD_STORE=/var/lib/lfd/skills.redb \
+    RUST_LOG=info
+VOLUME ["/var/lib/lfd"]
+WORKDIR /var/lib/lfd
+USER 10001:10001
+EXPOSE 50051
+# gRPC health (grpc.health.v1) on the address the server listens on; 0.0.0.0 means
+# "this host" when dialled. (podman keeps HEALTHCHECK only with --format docker.)
+HEALTHCHECK --interval=10s --timeout=3s --start-period=5s --retries=3 \
+  CMD ["/bin/sh", "-c", "exec /usr/local/bin/lfd-server health --addr \"$LFD_LISTEN\""]
+# lfd-server runs as PID 1 and shuts down cleanly on SIGTERM (and SIGINT).
+STOPSIGNAL SIGTERM
+ENTRYPOINT ["/usr/local/bin/lfd-server"]
