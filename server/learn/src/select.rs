@@ -103,9 +103,9 @@ pub fn choose(table: &[CriterionScore], criterion: Criterion) -> Option<usize> {
 /// autocorrelation time: for each demonstration, the residual series is its
 /// deviation from the across-demonstration mean at the same phase (with a
 /// single demonstration: its first differences); per coordinate, the
-/// integrated autocorrelation time `tau = 1 + 2 sum_l rho(l)` is summed over
-/// lags until the first non-positive autocorrelation (Geyer's initial positive
-/// sequence); the demonstration contributes `N / tau` independent samples
+/// integrated autocorrelation time `tau = 1 + 2 sum_l rho(l)` is estimated
+/// with Geyer's initial monotone sequence
+/// ([`integrated_autocorrelation_time`]); the demonstration contributes `N / tau` independent samples
 /// (tau taken as the mean over coordinates, clamped to `[1, N]`). The total is
 /// clamped to `[2, n]`.
 pub fn effective_sample_size(aligned: &crate::AlignedData) -> f64 {
@@ -142,11 +142,15 @@ pub fn effective_sample_size(aligned: &crate::AlignedData) -> f64 {
     n_eff.clamp(2.0_f64.min(total), total)
 }
 
-/// Integrated autocorrelation time `1 + 2 sum_{l>=1} rho(l)`, summed until the
-/// first non-positive `rho(l)`; 1 for a constant or too short series.
+/// Integrated autocorrelation time `tau = 1 + 2 sum_{l>=1} rho(l)` by Geyer's
+/// initial monotone sequence estimator: the sums of adjacent pairs
+/// `G_m = rho(2m) + rho(2m+1)` (with `rho(0) = 1`) are accumulated while
+/// positive and forced non-increasing, so `tau = 2 sum_m G_m - 1`. Robust to
+/// the short-lag alternation that DTW step patterns leave in the residuals.
+/// 1 for a constant or too short series.
 pub fn integrated_autocorrelation_time(x: &[f64]) -> f64 {
     let n = x.len();
-    if n < 3 {
+    if n < 4 {
         return 1.0;
     }
     let mean = x.iter().sum::<f64>() / n as f64;
@@ -154,19 +158,27 @@ pub fn integrated_autocorrelation_time(x: &[f64]) -> f64 {
     if !(var > 0.0) {
         return 1.0;
     }
-    let mut tau = 1.0;
-    for lag in 1..n - 1 {
-        let c = (0..n - lag)
+    let rho = |lag: usize| {
+        (0..n - lag)
             .map(|i| (x[i] - mean) * (x[i + lag] - mean))
             .sum::<f64>()
-            / n as f64;
-        let rho = c / var;
-        if rho <= 0.0 {
+            / n as f64
+            / var
+    };
+    let mut sum = 0.0;
+    let mut prev = f64::INFINITY;
+    let mut m = 0;
+    while 2 * m + 1 < n {
+        let g = (if m == 0 { 1.0 } else { rho(2 * m) }) + rho(2 * m + 1);
+        if g <= 0.0 {
             break;
         }
-        tau += 2.0 * rho;
+        let g = g.min(prev);
+        sum += g;
+        prev = g;
+        m += 1;
     }
-    tau
+    (2.0 * sum - 1.0).max(1.0)
 }
 
 #[cfg(test)]

@@ -4,7 +4,10 @@ use nalgebra::{DMatrix, DVector};
 use proptest::prelude::*;
 
 fn config() -> ProptestConfig {
-    ProptestConfig { cases: 48, ..ProptestConfig::default() }
+    ProptestConfig {
+        cases: 48,
+        ..ProptestConfig::default()
+    }
 }
 
 /// A random valid GMM: K in 1..=4, dimension d in 1..=3, SPD covariances A A^T + 0.01 I.
@@ -50,7 +53,12 @@ fn arb_data() -> impl Strategy<Value = Vec<Vec<f64>>> {
 }
 
 fn min_eigenvalue(m: &DMatrix<f64>) -> f64 {
-    m.clone().symmetric_eigen().eigenvalues.iter().copied().fold(f64::INFINITY, f64::min)
+    m.clone()
+        .symmetric_eigen()
+        .eigenvalues
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min)
 }
 
 proptest! {

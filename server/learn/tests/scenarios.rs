@@ -121,3 +121,53 @@ fn three_d_trains() {
     assert_eq!(m.dim, 3);
     assert_eq!(m.gmm.dim(), 4);
 }
+
+/// The remedy's point: the choice barely moves when the same demonstrations
+/// are resampled 10x denser, while textbook BIC keeps adding components.
+#[test]
+fn selection_is_stable_under_denser_resampling() {
+    let d = demos(include_str!("data/sweep-bic.json"));
+    let pick = |points: usize| {
+        let cfg = TrainConfig {
+            components: ComponentChoice::Select {
+                criterion: Criterion::Bic,
+                min: 1,
+                max: 10,
+            },
+            align: lfd_learn::AlignConfig {
+                resample_points: points,
+                window: 0.1,
+            },
+            ..TrainConfig::default()
+        };
+        let m = train(&d, &cfg, &mut |_| {}).unwrap();
+        let naive: Vec<_> = m
+            .report
+            .table
+            .iter()
+            .map(|s| {
+                lfd_learn::select::score(
+                    s.components,
+                    3,
+                    s.log_likelihood,
+                    m.report.samples,
+                    m.report.samples as f64,
+                    0,
+                    true,
+                )
+            })
+            .collect();
+        (
+            m.report.components,
+            lfd_learn::select::choose(&naive, Criterion::Bic).unwrap(),
+            m.report.effective_samples,
+        )
+    };
+    let (k100, naive100, n100) = pick(100);
+    let (k1000, naive1000, n1000) = pick(1000);
+    println!(
+        "resample 100: K={k100} (n_eff {n100:.1}), textbook K={naive100}; resample 1000: K={k1000} (n_eff {n1000:.1}), textbook K={naive1000}"
+    );
+    assert!(k100.abs_diff(k1000) <= 1);
+    assert!(naive1000 > k1000 && naive1000 > naive100);
+}
