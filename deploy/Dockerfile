@@ -35,7 +35,8 @@ RUN --mount=type=cache,target=/usr/local/cargo/registry \
 
 # ---- sawyer-bridge runtime (optional) ---------------------------------------------
 FROM ${RUNTIME_IMAGE} AS sawyer-bridge
-RUN useradd --system --uid 10001 --user-group --no-create-home --home-dir /nonexistent \
+RUN groupadd --system --gid 10001 lfd \
+ && useradd --system --uid 10001 --gid 10001 --no-create-home --home-dir /nonexistent \
       --shell /usr/sbin/nologin lfd
 COPY --from=bridge-build /out/sawyer-bridge /usr/local/bin/sawyer-bridge
 USER 10001:10001
@@ -48,7 +49,8 @@ LABEL org.opencontainers.image.title="lfd-server" \
       org.opencontainers.image.description="gRPC service that learns reaching skills from demonstrations (GMM/GMR) and reproduces them around obstacles" \
       org.opencontainers.image.licenses="Apache-2.0"
 # Fixed numeric ids, so Kubernetes can check runAsNonRoot and set fsGroup.
-RUN useradd --system --uid 10001 --user-group --no-create-home --home-dir /var/lib/lfd \
+RUN groupadd --system --gid 10001 lfd \
+ && useradd --system --uid 10001 --gid 10001 --no-create-home --home-dir /var/lib/lfd \
       --shell /usr/sbin/nologin lfd \
  && mkdir -p /var/lib/lfd \
  && chown 10001:10001 /var/lib/lfd \

@@ -31,7 +31,8 @@ if have "$BASE"; then
   echo "base-images: $BASE already present"
 else
   echo "base-images: making $BASE with mmdebstrap (machine's apt sources)"
-  mmdebstrap --quiet "${SLIM[@]}" bookworm "$WORK/base.tar"
+  mmdebstrap --quiet "${SLIM[@]}" bookworm "$WORK/base.tar" >"$WORK/log" 2>&1 \
+    || { tail -40 "$WORK/log" >&2; echo "base-images: mmdebstrap failed" >&2; exit 1; }
   podman import --quiet --change 'CMD ["/bin/bash"]' "$WORK/base.tar" "$BASE" >/dev/null
   rm -f "$WORK/base.tar"
 fi
@@ -50,7 +51,8 @@ else
   # The toolchain goes where the official image keeps it on PATH; no rustup inside.
   mmdebstrap --quiet "${SLIM[@]}" --include=ca-certificates,gcc,libc6-dev \
     --customize-hook="mkdir -p \"\$1/usr/local/rust\" && cp -a $SYSROOT/bin $SYSROOT/lib $SYSROOT/libexec $SYSROOT/etc \"\$1/usr/local/rust/\"" \
-    bookworm "$WORK/builder.tar"
+    bookworm "$WORK/builder.tar" >"$WORK/log" 2>&1 \
+    || { tail -40 "$WORK/log" >&2; echo "base-images: mmdebstrap failed" >&2; exit 1; }
   podman import --quiet \
     --change 'ENV PATH=/usr/local/cargo/bin:/usr/local/rust/bin:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin' \
     --change 'ENV CARGO_HOME=/usr/local/cargo' \

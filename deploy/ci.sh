@@ -128,6 +128,8 @@ RUN=(podman run -d --name "$NAME" --network host --read-only --cap-drop ALL
      --security-opt no-new-privileges -v "$VOLUME:/var/lib/lfd"
      -e LFD_LISTEN="127.0.0.1:$PORT" "$IMAGE")
 
+# (podman logs "unable to get systemd connection" on run/stop here: there is no systemd
+# to time the HEALTHCHECK, so podman's own periodic checks are off; harmless.)
 # health probe: the host-built lfd-server's `health` subcommand when it has one,
 # otherwise the image's own HEALTHCHECK through podman
 HOST_SERVER=$TARGET_DIR/debug/lfd-server
@@ -152,7 +154,7 @@ wait_healthy() {  # $1: start time; sets HEALTHY_S
 
 stop_cleanly() {
   t=$(now)
-  podman stop -t 10 "$NAME" >/dev/null || die "podman stop failed"
+  podman stop -t 10 "$NAME" >/dev/null 2>"$WORK/stop.log" || { cat "$WORK/stop.log" >&2; die "podman stop failed"; }
   STOP_S=$(since "$t")
   code=$(podman inspect --format '{{.State.ExitCode}}' "$NAME")
   [ "$code" = 0 ] || die "the server did not exit cleanly on SIGTERM: exit code $code after ${STOP_S} s"
@@ -160,10 +162,10 @@ stop_cleanly() {
 
 log "starting the image on $SERVER (probe: $PROBE)"
 t=$(now)
-"${RUN[@]}" >/dev/null || die "podman run failed"
+"${RUN[@]}" >/dev/null 2>"$WORK/run.log" || { cat "$WORK/run.log" >&2; die "podman run failed"; }
 wait_healthy "$t"
 START_HEALTHY_S=$HEALTHY_S
-podman healthcheck run "$NAME" >/dev/null || die "the image's HEALTHCHECK does not pass on a healthy server"
+podman healthcheck run "$NAME" >/dev/null 2>&1 || die "the image's HEALTHCHECK does not pass on a healthy server"
 [ "$(podman exec "$NAME" id -u)" = 10001 ] || die "the server does not run as uid 10001"
 log "healthy after ${START_HEALTHY_S} s (image HEALTHCHECK: healthy)"
 
@@ -193,7 +195,7 @@ stop_cleanly
 log "stopped cleanly (exit code 0) in ${STOP_S} s"
 podman rm "$NAME" >/dev/null
 t=$(now)
-"${RUN[@]}" >/dev/null || die "podman run (restart) failed"
+"${RUN[@]}" >/dev/null 2>"$WORK/run.log" || { cat "$WORK/run.log" >&2; die "podman run (restart) failed"; }
 wait_healthy "$t"
 RESTART_HEALTHY_S=$HEALTHY_S
 "$LFD" skill list --server "$SERVER" --json >"$WORK/skills2.json" || die "lfd skill list failed after restart"

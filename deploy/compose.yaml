@@ -16,12 +16,7 @@ x-server: &server
   stop_signal: SIGTERM
   stop_grace_period: 15s
   restart: unless-stopped
-  healthcheck:
-    test: ["CMD", "/usr/local/bin/lfd-server", "health", "--addr", "127.0.0.1:50051"]
-    interval: 10s
-    timeout: 3s
-    start_period: 5s
-    retries: 3
+  # health: the image's HEALTHCHECK (`lfd-server health`, gRPC grpc.health.v1)
 
 services:
   # The server with its embedded (redb) store in a named volume.
