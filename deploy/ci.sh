@@ -188,6 +188,8 @@ if not ok:
     print(f"container: reason: {v.get('reason')}", file=sys.stderr)
 sys.exit(0 if ok else 1)
 EOF
+# a skill that must survive a restart on the same volume
+"$LFD" skill create "ci-persist-$$" --server "$SERVER" --json >/dev/null || die "lfd skill create failed"
 "$LFD" skill list --server "$SERVER" --json >"$WORK/skills1.json" || die "lfd skill list failed"
 
 # ---- 7. clean stop, restart on the same volume, clean stop ----------------------------
