@@ -118,7 +118,7 @@ impl Demonstration {
                     problem: format!("coordinate {j} is {} (not finite)", p[j]),
                 });
             }
-            if i > 0 && !(*t > times[i - 1]) {
+            if i > 0 && *t <= times[i - 1] {
                 return Err(LearnError::InvalidSample {
                     demo: id,
                     index: i,

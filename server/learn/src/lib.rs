@@ -7,6 +7,9 @@
 //!
 //! This crate is pure: no I/O, no async runtime, deterministic for a given seed.
 #![warn(missing_docs)]
+// The numeric kernels index several parallel flat buffers at once; index
+// loops are the clearer form there.
+#![allow(clippy::needless_range_loop)]
 
 pub mod align;
 pub mod demo;

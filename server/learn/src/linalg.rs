@@ -15,7 +15,7 @@ pub(crate) fn cholesky_in_place(a: &mut [f64], d: usize) -> bool {
         for k in 0..j {
             s -= a[j * d + k] * a[j * d + k];
         }
-        if !(s > 0.0) || !s.is_finite() {
+        if s <= 0.0 || !s.is_finite() {
             return false;
         }
         let ljj = s.sqrt();

@@ -155,7 +155,7 @@ pub fn integrated_autocorrelation_time(x: &[f64]) -> f64 {
     }
     let mean = x.iter().sum::<f64>() / n as f64;
     let var = x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64;
-    if !(var > 0.0) {
+    if var <= 0.0 || !var.is_finite() {
         return 1.0;
     }
     let rho = |lag: usize| {

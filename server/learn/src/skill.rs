@@ -238,6 +238,79 @@ pub fn train(
     })
 }
 
+/// Incremental training (beyond the paper, cf. its refs. [19], [20]): when
+/// demonstrations are added to a trained skill, re-align the whole set and
+/// warm-start EM from `previous.gmm` ([`GmmParams::fit_from`]) with the same K,
+/// instead of re-running k-means and the K selection from scratch. Usually
+/// converges in a few iterations. `config.components` is ignored (K is kept);
+/// the report's table holds the one refined fit, `criterion` is carried over.
+pub fn retrain_from(
+    previous: &TrainedModel,
+    demos: &[Demonstration],
+    config: &TrainConfig,
+    progress: &mut dyn FnMut(TrainEvent),
+) -> Result<TrainedModel, LearnError> {
+    let dim = crate::demo::validate_set(demos)?;
+    if dim != previous.dim {
+        return Err(LearnError::InvalidDemonstrationSet(format!(
+            "the skill is {}-D but the demonstrations are {dim}-D",
+            previous.dim
+        )));
+    }
+    let aligned = crate::align(demos, &config.align)?;
+    progress(TrainEvent::Aligned {
+        rows: aligned.rows.len(),
+    });
+    let n_eff = crate::select::effective_sample_size(&aligned);
+    let k = previous.gmm.n_components();
+    let params = GmmParams {
+        n_components: k,
+        max_iter: config.max_iter,
+        tolerance: config.tolerance,
+        reg_covar: config.reg_covar,
+        n_init: 1,
+        seed: config.seed,
+    };
+    let mut on_iter = |iteration, mean_log_likelihood| {
+        progress(TrainEvent::EmIteration {
+            components: k,
+            iteration,
+            mean_log_likelihood,
+        })
+    };
+    let (gmm, rep) = params.fit_from(&previous.gmm, &aligned.rows, &mut on_iter)?;
+    let s = crate::select::score(
+        k,
+        dim + 1,
+        rep.log_likelihood,
+        rep.samples,
+        n_eff,
+        rep.iterations,
+        rep.converged,
+    );
+    progress(TrainEvent::CandidateDone(s.clone()));
+    Ok(TrainedModel {
+        gmm,
+        dim,
+        duration: aligned.duration,
+        start: aligned.start,
+        goal: aligned.goal,
+        report: TrainingReport {
+            components: k,
+            criterion: previous.report.criterion,
+            table: vec![s],
+            log_likelihood: rep.log_likelihood,
+            mean_log_likelihood: rep.mean_log_likelihood,
+            iterations: rep.iterations,
+            converged: rep.converged,
+            seed: config.seed,
+            demonstration_ids: demos.iter().map(|d| d.id().to_string()).collect(),
+            samples: rep.samples,
+            effective_samples: n_eff,
+        },
+    })
+}
+
 /// Largest K accepted in a selection range.
 pub const MAX_COMPONENTS: usize = 64;
 
@@ -305,6 +378,26 @@ mod tests {
         assert_eq!(m.gmm.n_components(), m.report.components);
         // Deterministic.
         assert_eq!(train(&demos(), &cfg, &mut |_| {}).unwrap(), m);
+    }
+
+    #[test]
+    fn retrain_warm_starts_from_the_previous_model() {
+        let all = demos();
+        let cfg = TrainConfig {
+            components: ComponentChoice::Fixed(4),
+            ..TrainConfig::default()
+        };
+        let first = train(&all[..2], &cfg, &mut |_| {}).unwrap();
+        let warm = retrain_from(&first, &all, &cfg, &mut |_| {}).unwrap();
+        let cold = train(&all, &cfg, &mut |_| {}).unwrap();
+        assert_eq!(warm.gmm.n_components(), 4);
+        assert_eq!(warm.report.demonstration_ids.len(), 3);
+        // As good a fit (mean log-likelihood within 1 %), no more iterations.
+        assert!(
+            warm.report.mean_log_likelihood
+                > cold.report.mean_log_likelihood - 0.01 * cold.report.mean_log_likelihood.abs()
+        );
+        assert!(warm.report.iterations <= cold.report.iterations.max(3));
     }
 
     #[test]

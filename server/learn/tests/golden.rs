@@ -1,6 +1,7 @@
 //! Golden tests against independent references (scikit-learn's
 //! GaussianMixture and the `gmr` package), from the committed fixtures made by
 //! `tests/golden/make_golden.py` (versions recorded in the fixture).
+#![allow(clippy::needless_range_loop)]
 use lfd_learn::{Component, Gmm, GmmParams, select};
 use nalgebra::{DMatrix, DVector};
 use serde_json::Value;
