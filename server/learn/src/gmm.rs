@@ -616,10 +616,17 @@ fn e_step(p: &Prepared, x: &[f64], n: usize, resp: &mut [f64], point_ll: &mut [f
     for i in 0..n {
         let r = &mut resp[i * k..(i + 1) * k];
         p.log_joint(&x[i * d..(i + 1) * d], r, &mut scratch);
-        let lse = log_sum_exp(r);
+        // log-sum-exp with one exp per entry: r_m = exp(l_m - max) / sum.
+        let mx = r.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let mut sum = 0.0;
         for v in r.iter_mut() {
-            *v = (*v - lse).exp();
+            *v = (*v - mx).exp();
+            sum += *v;
         }
+        for v in r.iter_mut() {
+            *v /= sum;
+        }
+        let lse = mx + sum.ln();
         point_ll[i] = lse;
         total += lse;
     }

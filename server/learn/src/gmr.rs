@@ -21,8 +21,7 @@
 //! regression matrix `A_k = Sigma_OI Sigma_II^-1` and `Sigma_k`) are computed
 //! once per [`GmrPlan`]; evaluating a query then does no heap allocation.
 use crate::linalg::{
-    LN_2PI, backward_solve, chol_logdet, cholesky_in_place, forward_solve, log_sum_exp,
-    mahalanobis_sq,
+    LN_2PI, backward_solve, chol_logdet, cholesky_in_place, forward_solve, mahalanobis_sq,
 };
 use crate::{Gmm, LearnError};
 use nalgebra::{DMatrix, DVector};
@@ -173,21 +172,26 @@ impl GmrPlan {
     /// Responsibilities `h_k(x)` of the input `x` (Eq. 9 on the input marginal).
     pub fn weights_into(&self, x: &[f64], h: &mut [f64], scratch: &mut [f64]) {
         let p = self.p;
-        for m in 0..self.k {
-            h[m] = self.log_norm[m]
-                - 0.5
-                    * mahalanobis_sq(
-                        &self.chol_ii[m * p * p..(m + 1) * p * p],
-                        p,
-                        x,
-                        &self.mu_i[m * p..(m + 1) * p],
-                        scratch,
-                    );
+        let h = &mut h[..self.k];
+        if p == 1 {
+            for m in 0..self.k {
+                let z = (x[0] - self.mu_i[m]) / self.chol_ii[m];
+                h[m] = self.log_norm[m] - 0.5 * z * z;
+            }
+        } else {
+            for m in 0..self.k {
+                h[m] = self.log_norm[m]
+                    - 0.5
+                        * mahalanobis_sq(
+                            &self.chol_ii[m * p * p..(m + 1) * p * p],
+                            p,
+                            x,
+                            &self.mu_i[m * p..(m + 1) * p],
+                            scratch,
+                        );
+            }
         }
-        let lse = log_sum_exp(&h[..self.k]);
-        for v in &mut h[..self.k] {
-            *v = (*v - lse).exp();
-        }
+        normalise_log_weights(h);
     }
 
     /// GMR at one query `x` (length = inputs): writes the conditional mean
@@ -285,6 +289,21 @@ impl GmrPlan {
     }
 }
 
+/// Turns log-weights into weights summing to 1 (log-sum-exp shift, one `exp`
+/// per entry).
+#[inline]
+fn normalise_log_weights(h: &mut [f64]) {
+    let mx = h.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let mut sum = 0.0;
+    for v in h.iter_mut() {
+        *v = (*v - mx).exp();
+        sum += *v;
+    }
+    for v in h.iter_mut() {
+        *v /= sum;
+    }
+}
+
 impl Gmm {
     /// GMR (Eq. 5-7): the conditional mean and covariance of dimensions
     /// `outputs` given dimensions `inputs` at each row of `queries`
@@ -328,6 +347,7 @@ impl Gmm {
 mod tests {
     use super::*;
     use crate::Component;
+    use crate::linalg::log_sum_exp;
 
     fn model() -> Gmm {
         let c = |w: f64, m: [f64; 3], s: [f64; 9]| Component {
