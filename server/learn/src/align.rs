@@ -47,9 +47,23 @@ impl AlignConfig {
                 ),
             });
         }
+        let band = (self.window * self.resample_points as f64).ceil();
+        let cells = (2.0 * band + 1.0) * self.resample_points as f64;
+        if cells > MAX_DTW_CELLS as f64 {
+            return Err(LearnError::InvalidParameter {
+                name: "window",
+                problem: format!(
+                    "resample_points {} with window {} needs {cells:.0} DTW cells (limit {MAX_DTW_CELLS}); lower either",
+                    self.resample_points, self.window
+                ),
+            });
+        }
         Ok(())
     }
 }
+
+/// Largest DTW table (band cells x samples) accepted, about 80 MB.
+pub const MAX_DTW_CELLS: usize = 10_000_000;
 
 /// Demonstrations mapped onto a common phase.
 #[derive(Debug, Clone, PartialEq)]

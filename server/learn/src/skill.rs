@@ -401,6 +401,24 @@ mod tests {
     }
 
     #[test]
+    fn a_single_demonstration_trains() {
+        let one = &demos()[..1];
+        let cfg = TrainConfig {
+            components: ComponentChoice::Select {
+                criterion: Criterion::Bic,
+                min: 1,
+                max: 6,
+            },
+            ..TrainConfig::default()
+        };
+        let m = train(one, &cfg, &mut |_| {}).unwrap();
+        assert!(m.report.effective_samples >= 2.0 && m.report.effective_samples <= 100.0);
+        assert_eq!(m.report.samples, 100);
+        let c = m.gmm.regress_phase(&[0.0, 1.0]);
+        assert!((c[1].mean[0] - 0.12).abs() < 0.01, "{}", c[1].mean);
+    }
+
+    #[test]
     fn bad_ranges_are_rejected() {
         for (min, max) in [(0, 3), (4, 2), (1, 1000)] {
             let cfg = TrainConfig {
