@@ -174,6 +174,10 @@ pub struct Tuning {
     pub follow_range: f64,
     /// Passes of the final guard.
     pub guard_passes: usize,
+    /// Relative weight λ of the components' stiffness 1/σ² in the push (modified APF default law).
+    pub stiffness: f64,
+    /// The push loop leaves violations smaller than this to the final guard, metres.
+    pub guard_residual: f64,
     /// Classic APF: influence distance d_0 beyond the tool radius, metres.
     pub apf_d0: f64,
     /// Classic APF: repulsive gain k of Eq. 17-18, m⁴ per step.
@@ -200,10 +204,12 @@ impl Default for Tuning {
             overshoot: 2e-4,
             max_iterations: 80,
             window_buffer: 0.002,
-            fade_length: 0.015,
+            fade_length: 0.008,
             end_blend: 0.15,
             follow_range: 3e-4,
             guard_passes: 12,
+            stiffness: 1e-3,
+            guard_residual: 3e-4,
             apf_d0: 0.006,
             apf_k: 2e-12,
             apf_eta: 0.5,
@@ -441,154 +447,218 @@ impl Ctx<'_, '_> {
 
 /// Adaptive method (see [`Method::Adaptive`]). Returns the path and the
 /// moved components.
+///
+/// Each violated obstacle o owns a push a_{o,i} ≥ 0 of the affected
+/// components along its direction n_o; the mean shift of component i is
+/// Δμ_i = Σ_o a_{o,i} n_o, and the recomputed GMR reference moves by
+/// D_o(s) = Σ_i h_i(s) a_{o,i} along n_o (Eq. 6 is linear in μ_s). The
+/// change is localised by a weight that follows the obstacle's profile:
+/// t_{o,j} is the shift along n_o that reference point j needs to clear o
+/// (0 where it is clear), p_{o,j} = t_{o,j} / max_j t_{o,j}, widened by a
+/// smoothstep envelope over [`Tuning::fade_length`] of arc length. The path
+/// is x_j = r_j + Σ_o p_{o,j} D_o(s_j) n_o, so it equals the unadjusted
+/// reference away from the obstacles; the push is iterated until every point
+/// clears (the worst point of each obstacle is lifted per iteration).
 fn adaptive(ctx: &Ctx, reference: &[V3], h: &[Vec<f64>], ell: &[Ellipse], comps: &[lfd_learn::Component]) -> (Vec<V3>, Vec<usize>) {
     let n = reference.len();
     let k = comps.len();
+    let no = ctx.scene.len();
     let tu = ctx.tuning;
     let planned = ctx.planned();
     let goal_target = planned + tu.overshoot;
-    if ctx.scene.is_empty() {
+    if no == 0 {
         return (reference.to_vec(), vec![]);
     }
+    let debug = std::env::var_os("LFD_PLAN_DEBUG").is_some();
     // affected components per obstacle (sec. 4.3): ellipse within d_th of the grown obstacle
-    let affected: Vec<Vec<bool>> = ctx
-        .scene
-        .iter()
-        .map(|o| {
-            ell.iter().map(|e| o.geom.signed_ellipse(o.obstacle, e) - ctx.r <= tu.d_th).collect()
-        })
-        .collect();
-    // spatial covariances Σ_ss of each component
+    let affected: Vec<Vec<bool>> = ctx.scene.iter().map(|o| ell.iter().map(|e| o.geom.signed_ellipse(o.obstacle, e) - ctx.r <= tu.d_th).collect()).collect();
     let dim = ctx.dim;
-    let sig: Vec<nalgebra::Matrix3<f64>> = comps
-        .iter()
-        .map(|c| nalgebra::Matrix3::from_fn(|a, b| if a < dim && b < dim { c.covariance[(a + 1, b + 1)] } else { 0.0 }))
-        .collect();
-    // cumulative arc length along the reference (for the fade)
+    let sig: Vec<nalgebra::Matrix3<f64>> =
+        comps.iter().map(|c| nalgebra::Matrix3::from_fn(|a, b| if a < dim && b < dim { c.covariance[(a + 1, b + 1)] } else { 0.0 })).collect();
+    let fade = tu.fade_length.max(1e-9);
     let mut arc = vec![0.0; n];
     for j in 1..n {
         arc[j] = arc[j - 1] + (reference[j] - reference[j - 1]).norm();
     }
-    let mut active = vec![false; n];
-    let base_clear: Vec<Vec<f64>> = ctx.scene.iter().map(|o| reference.iter().map(|p| ctx.clearance(o, p).0).collect()).collect();
-    for j in 0..n {
-        if base_clear.iter().any(|c| c[j] < planned + tu.window_buffer) {
-            active[j] = true;
-        }
-    }
-    let window = |active: &[bool]| -> Vec<f64> {
-        // arc distance to the nearest active point, forward and backward sweeps
-        let mut dist = vec![f64::INFINITY; n];
-        let mut last: Option<usize> = None;
-        for j in 0..n {
-            if active[j] {
-                last = Some(j);
-            }
-            if let Some(l) = last {
-                dist[j] = dist[j].min(arc[j] - arc[l]);
-            }
-        }
-        last = None;
-        for j in (0..n).rev() {
-            if active[j] {
-                last = Some(j);
-            }
-            if let Some(l) = last {
-                dist[j] = dist[j].min(arc[l] - arc[j]);
-            }
-        }
-        dist.iter().map(|&d| if d.is_finite() { 1.0 - smooth(d / tu.fade_length.max(1e-9)) } else { 0.0 }).collect()
-    };
-    let mut w = window(&active);
-    let mut dmu = vec![V3::zeros(); k];
-    let mut moved = vec![false; k];
-    let mut dirs: Vec<Option<V3>> = vec![None; ctx.scene.len()];
+    let mut push: Vec<Vec<f64>> = vec![vec![0.0; k]; no];
+    let mut dirs: Vec<Option<V3>> = vec![None; no];
+    let mut prof: Vec<Vec<f64>> = vec![vec![0.0; n]; no];
+    let mut height: Vec<f64> = vec![0.0; no];
     let mut x = reference.to_vec();
-    let compose = |dmu: &[V3], w: &[f64], x: &mut Vec<V3>| {
+    let compose = |push: &[Vec<f64>], dirs: &[Option<V3>], prof: &[Vec<f64>], x: &mut Vec<V3>| {
         for j in 1..n - 1 {
             let mut d = V3::zeros();
-            if w[j] > 0.0 {
-                for i in 0..k {
-                    d += dmu[i] * h[j][i];
+            for o in 0..no {
+                let Some(dir) = dirs[o] else { continue };
+                let w = prof[o][j];
+                if w > 0.0 {
+                    let s: f64 = (0..k).map(|i| h[j][i] * push[o][i]).sum();
+                    d += dir * (w * s);
                 }
             }
-            x[j] = reference[j] + d * w[j];
+            x[j] = reference[j] + d;
         }
     };
+    // the push of obstacle o's affected components that lifts the recomputed
+    // reference to `height` over the profile's support (least squares weighted
+    // by the profile), regularised by the stiffness 1/σ_i² of each component
+    // along n_o: minimise Σ_j p_j (Σ_i h_ij a_i − T)² + λ Σ_i a_i²/σ_i²
+    let solve = |oi: usize, dir: &V3, p: &[f64], t: f64| -> Vec<f64> {
+        let cand: Vec<usize> = {
+            let mut c: Vec<usize> = (0..k).filter(|&i| affected[oi][i]).collect();
+            // components carrying the support that the ellipse test missed
+            for i in 0..k {
+                let m: f64 = (0..n).map(|j| p[j] * h[j][i]).sum();
+                let tot: f64 = p.iter().sum::<f64>().max(1e-12);
+                if m / tot > 0.05 && !c.contains(&i) {
+                    c.push(i);
+                }
+            }
+            c
+        };
+        let m = cand.len();
+        let mut out = vec![0.0; k];
+        if m == 0 {
+            return out;
+        }
+        let mut ata = nalgebra::DMatrix::<f64>::zeros(m, m);
+        let mut atb = nalgebra::DVector::<f64>::zeros(m);
+        for j in 0..n {
+            if p[j] <= 0.0 {
+                continue;
+            }
+            for (u, &iu) in cand.iter().enumerate() {
+                atb[u] += p[j] * h[j][iu] * t;
+                for (v, &iv) in cand.iter().enumerate() {
+                    ata[(u, v)] += p[j] * h[j][iu] * h[j][iv];
+                }
+            }
+        }
+        let s2: Vec<f64> = cand.iter().map(|&i| (dir.transpose() * sig[i] * dir)[(0, 0)].max(1e-12)).collect();
+        let s2max = s2.iter().copied().fold(0.0, f64::max);
+        let tr = (0..m).map(|u| ata[(u, u)]).sum::<f64>().max(1e-12);
+        let lambda = tu.stiffness * tr / m as f64;
+        for u in 0..m {
+            ata[(u, u)] += lambda * s2max / s2[u];
+        }
+        if let Some(sol) = ata.cholesky().map(|c| c.solve(&atb)) {
+            for (u, &i) in cand.iter().enumerate() {
+                out[i] = sol[u];
+            }
+        }
+        out
+    };
     for _ in 0..tu.max_iterations {
-        compose(&dmu, &w, &mut x);
+        compose(&push, &dirs, &prof, &mut x);
         let mut any = false;
-        let mut grew = false;
         for (oi, o) in ctx.scene.iter().enumerate() {
-            // worst interior point for this obstacle
             let mut worst: Option<(usize, f64, V3)> = None;
             for j in 1..n - 1 {
-                if w[j] == 0.0 && base_clear[oi][j] >= planned {
-                    continue; // unchanged point, known clear
-                }
-                if o.point_lower_bound(&x[j]) - ctx.r >= planned + tu.window_buffer {
+                if o.point_lower_bound(&x[j]) - ctx.r >= planned {
                     continue;
                 }
                 let (c, nrm) = ctx.clearance(o, &x[j]);
-                if c < planned + tu.window_buffer && !active[j] {
-                    active[j] = true;
-                    grew = true;
-                }
                 if c < planned && worst.as_ref().is_none_or(|(_, wc, _)| c < *wc) {
                     worst = Some((j, c, nrm));
                 }
             }
             let Some((j, c, nrm)) = worst else { continue };
-            any = true;
-            let dir = *dirs[oi].get_or_insert_with(|| {
+            if dirs[oi].is_none() {
                 // across the path, to the side with the least to clear:
                 // minimise h_O(n) − p·n over the across directions
                 let a = j.saturating_sub(1);
                 let b = (j + 1).min(n - 1);
                 let t = reference[b] - reference[a];
                 let t = if t.norm() > 1e-12 { t.normalize() } else { V3::x() };
-                let p = reference[j];
-                ctx.across(&t)
-                    .into_iter()
-                    .map(|d| (o.geom.support_value(&d) - p.dot(&d), d))
-                    .min_by(|a, b| a.0.total_cmp(&b.0))
-                    .map(|(_, d)| d)
-                    .unwrap_or(nrm)
-            });
-            let gain = dir.dot(&nrm).max(0.25);
-            let e = (goal_target - c) / gain / w[j].max(0.05);
-            // share the push among the affected components (modified APF default law)
-            let mut cand: Vec<usize> = (0..k).filter(|&i| affected[oi][i] && h[j][i] > 1e-6).collect();
-            let mass: f64 = cand.iter().map(|&i| h[j][i]).sum();
-            if mass < 0.2 {
-                // the ellipse test missed the components active here: add the dominant one
-                let best = (0..k).max_by(|&a, &b| h[j][a].total_cmp(&h[j][b])).unwrap_or(0);
-                if !cand.contains(&best) {
-                    cand.push(best);
+                let p = x[j];
+                let dir = ctx.across(&t).into_iter().map(|d| (o.geom.support_value(&d) - p.dot(&d), d)).min_by(|a, b| a.0.total_cmp(&b.0)).map(|(_, d)| d).unwrap_or(nrm);
+                let (pr, tmax) = profile(ctx, o, &x, &dir, goal_target, &arc, fade);
+                dirs[oi] = Some(dir);
+                prof[oi] = pr;
+                height[oi] = tmax;
+                push[oi] = solve(oi, &dir, &prof[oi], height[oi]);
+                any = true;
+                if debug {
+                    eprintln!("obst {oi} dir {dir:?} height {tmax:.5} push {:?}", push[oi]);
                 }
-            }
-            let s2: Vec<f64> = cand.iter().map(|&i| (dir.transpose() * sig[i] * dir)[(0, 0)].max(1e-12)).collect();
-            let denom: f64 = cand.iter().zip(&s2).map(|(&i, s)| h[j][i] * h[j][i] * s).sum();
-            if denom <= 0.0 {
                 continue;
             }
-            for (&i, s) in cand.iter().zip(&s2) {
-                let a = e * h[j][i] * s / denom;
-                dmu[i] += dir * a;
-                moved[i] = true;
+            let dir = dirs[oi].unwrap_or(nrm);
+            if planned - c < tu.guard_residual {
+                continue; // small residual: left to the guard
             }
-        }
-        if grew {
-            w = window(&active);
+            let w = prof[oi][j];
+            if w < 0.05 {
+                continue; // not reachable by this obstacle's field: left to the guard
+            }
+            any = true;
+            let gain = dir.dot(&nrm).max(0.5);
+            height[oi] += (goal_target - c) / gain / w.max(0.5);
+            let cap = 2.0 * (o.radius + ctx.r + planned + tu.window_buffer);
+            height[oi] = height[oi].min(cap);
+            push[oi] = solve(oi, &dir, &prof[oi], height[oi]);
+            if debug {
+                eprintln!("obst {oi} j {j} c {c:.5} w {w:.3} gain {gain:.3} height {:.5}", height[oi]);
+            }
         }
         if !any {
             break;
         }
     }
-    compose(&dmu, &w, &mut x);
+    compose(&push, &dirs, &prof, &mut x);
     follow(ctx, &mut x);
     guard(ctx, &mut x);
-    (x, (0..k).filter(|&i| moved[i]).collect())
+    let moved: Vec<usize> = (0..k).filter(|&i| (0..no).any(|o| push[o][i] != 0.0)).collect();
+    (x, moved)
+}
+
+/// Localisation profile of one obstacle (see [`adaptive`]): the normalised
+/// shift each point needs along `dir` to reach clearance `target`, widened by
+/// a smoothstep envelope of arc-length half-width `fade`.
+fn profile(ctx: &Ctx, o: &SceneObstacle, x: &[V3], dir: &V3, target: f64, arc: &[f64], fade: f64) -> (Vec<f64>, f64) {
+    let n = x.len();
+    let tmax = o.geom.support_value(dir) + ctx.r + target + 1e-4;
+    let need: Vec<f64> = x
+        .iter()
+        .map(|p| {
+            if o.point_lower_bound(p) - ctx.r >= target || ctx.clearance(o, p).0 >= target {
+                return 0.0;
+            }
+            // clearance along p + t·dir is convex in t: bisect the exit point
+            let (mut lo, mut hi) = (0.0, (tmax - p.dot(dir)).max(0.0));
+            for _ in 0..40 {
+                let mid = 0.5 * (lo + hi);
+                if ctx.clearance(o, &(p + dir * mid)).0 >= target { hi = mid } else { lo = mid }
+            }
+            hi
+        })
+        .collect();
+    let tm = need.iter().copied().fold(0.0, f64::max);
+    if tm <= 0.0 {
+        return (vec![0.0; n], 0.0);
+    }
+    let p: Vec<f64> = need.iter().map(|t| t / tm).collect();
+    let mut out = p.clone();
+    for j in 0..n {
+        if p[j] <= 0.0 {
+            continue;
+        }
+        for kk in (0..j).rev() {
+            let d = arc[j] - arc[kk];
+            if d >= fade {
+                break;
+            }
+            out[kk] = out[kk].max(p[j] * (1.0 - smooth(d / fade)));
+        }
+        for kk in j + 1..n {
+            let d = arc[kk] - arc[j];
+            if d >= fade {
+                break;
+            }
+            out[kk] = out[kk].max(p[j] * (1.0 - smooth(d / fade)));
+        }
+    }
+    (out, tm)
 }
 
 /// Following step (Eq. 28) with a short-range repulsion: each waypoint is
