@@ -332,6 +332,23 @@ impl Gmm {
         let mut s = GmrScratch::default();
         phases.iter().map(|&p| plan.predict(&[p], &mut s)).collect()
     }
+    /// Responsibilities `h_k(s)` of each component for each phase `s` (Eq. 9 on
+    /// the phase marginal, dimension 0): row j holds the K weights at
+    /// `phases[j]`, summing to 1. These are the GMR blending weights.
+    pub fn phase_responsibilities(&self, phases: &[f64]) -> Vec<Vec<f64>> {
+        let outputs: Vec<usize> = (1..self.dim()).collect();
+        let plan = GmrPlan::new(self, &[0], &outputs)
+            .unwrap_or_else(|e| panic!("Gmm::phase_responsibilities: {e}"));
+        let mut scratch = [0.0];
+        phases
+            .iter()
+            .map(|&s| {
+                let mut h = vec![0.0; self.n_components()];
+                plan.weights_into(&[s], &mut h, &mut scratch);
+                h
+            })
+            .collect()
+    }
     /// Allocation-light variant of [`Gmm::regress_phase`]: flat row-major
     /// outputs, `means` gets `phases.len() * D` values and `covs`
     /// `phases.len() * D * D`, where D = `self.dim() - 1`.
@@ -469,6 +486,29 @@ mod tests {
                 }
             }
             assert_eq!(cond.covariance[(0, 1)], cond.covariance[(1, 0)]);
+        }
+    }
+
+    #[test]
+    fn phase_responsibilities_match_the_marginal() {
+        let g = model();
+        let h = g.phase_responsibilities(&[0.0, 0.3, 2.0]);
+        for (row, s) in h.iter().zip([0.0, 0.3, 2.0]) {
+            assert!((row.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+            // Against the 1-D marginal densities directly.
+            let dens: Vec<f64> = g
+                .components()
+                .iter()
+                .map(|c| {
+                    let v = c.covariance[(0, 0)];
+                    c.weight * (-(s - c.mean[0]).powi(2) / (2.0 * v)).exp()
+                        / (std::f64::consts::TAU * v).sqrt()
+                })
+                .collect();
+            let z: f64 = dens.iter().sum();
+            for (a, b) in row.iter().zip(&dens) {
+                assert!((a - b / z).abs() < 1e-12);
+            }
         }
     }
 
