@@ -238,7 +238,7 @@ pub fn train(
     })
 }
 
-/// Incremental training (beyond the paper, cf. its refs. [19], [20]): when
+/// Incremental training (beyond the paper, cf. its refs. 19 and 20): when
 /// demonstrations are added to a trained skill, re-align the whole set and
 /// warm-start EM from `previous.gmm` ([`GmmParams::fit_from`]) with the same K,
 /// instead of re-running k-means and the K selection from scratch. Usually
