@@ -29,6 +29,15 @@ fn main() {
             }
         }
     }
-    let table = lfd_plan::eval::evaluate(&scenarios);
+    // optional overrides for experiments: LFD_TUNE='{"fade_length": 0.005}'
+    let mut tuning = serde_json::to_value(lfd_plan::reproduce::Tuning::default()).expect("json");
+    if let Ok(t) = std::env::var("LFD_TUNE") {
+        let over: serde_json::Value = serde_json::from_str(&t).expect("LFD_TUNE must be a JSON object");
+        for (k, v) in over.as_object().expect("object") {
+            tuning[k] = v.clone();
+        }
+    }
+    let tuning: lfd_plan::reproduce::Tuning = serde_json::from_value(tuning).expect("tuning");
+    let table = lfd_plan::eval::evaluate_with(&scenarios, &tuning);
     print!("{}", table.to_markdown());
 }

@@ -3,7 +3,8 @@
 
 use crate::Method;
 use crate::reproduce::Reproduction;
-use crate::scenario::{Scenario, ScenarioError, reproduce_timed};
+use crate::reproduce::{Tuning, reproduce_with};
+use crate::scenario::{Scenario, ScenarioError};
 use serde::{Deserialize, Serialize};
 
 /// Methods compared, in table order.
@@ -99,6 +100,11 @@ fn far_counts(s: &Scenario, r: &Reproduction) -> (usize, usize) {
 
 /// Trains each scenario once and runs every method in [`METHODS`] on it.
 pub fn evaluate(scenarios: &[Scenario]) -> EvalTable {
+    evaluate_with(scenarios, &Tuning::default())
+}
+
+/// [`evaluate`] with explicit planner constants.
+pub fn evaluate_with(scenarios: &[Scenario], tuning: &Tuning) -> EvalTable {
     let mut rows = vec![];
     let mut errors = vec![];
     let mut far_tot = [(0usize, 0usize); 4];
@@ -118,7 +124,9 @@ pub fn evaluate(scenarios: &[Scenario]) -> EvalTable {
             }
         };
         for (mi, m) in METHODS.iter().enumerate() {
-            match reproduce_timed(&model, s, *m) {
+            let t0 = std::time::Instant::now();
+            let res = reproduce_with(&model, &s.reproduce_params(*m), tuning).map(|r| (r, t0.elapsed().as_secs_f64()));
+            match res {
                 Ok((r, t)) => {
                     let (far, kept) = far_counts(s, &r);
                     far_tot[mi].0 += far;

@@ -201,12 +201,12 @@ impl Default for Tuning {
         Self {
             d_th: 0.003,
             plan_epsilon: 5e-5,
-            overshoot: 2e-4,
+            overshoot: 1e-4,
             max_iterations: 80,
             window_buffer: 0.002,
-            fade_length: 0.008,
+            fade_length: 0.005,
             end_blend: 0.15,
-            follow_range: 3e-4,
+            follow_range: 1e-4,
             guard_passes: 12,
             stiffness: 1e-3,
             guard_residual: 3e-4,
@@ -363,7 +363,7 @@ pub fn reproduce_with(model: &TrainedModel, params: &ReproduceParams, tuning: &T
         Method::Adaptive => {
             let h = phase_responsibilities(&model.gmm, &phases);
             let ell = component_ellipses(model.gmm.components(), params.confidence);
-            let (t, a) = adaptive(&ctx, &reference, &h, &ell, model.gmm.components());
+            let (t, a, _) = adaptive(&ctx, &reference, &h, &ell, model.gmm.components());
             (t, a, 0.0)
         }
         Method::ClassicApf => {
@@ -406,6 +406,33 @@ pub fn reproduce_with(model: &TrainedModel, params: &ReproduceParams, tuning: &T
     let verification = verify(&ctx, &traj, &reference, &start, &goal, goal_error, adjusted);
     let wp = |p: &Vec<V3>| -> Vec<Waypoint> { p.iter().zip(&phases).map(|(x, &s)| Waypoint { t: s * model.duration, position: x.as_slice()[..dim].to_vec() }).collect() };
     Ok(Reproduction { trajectory: wp(&traj), reference: wp(&reference), verification })
+}
+
+/// The component adjustment of [`Method::Adaptive`] alone (sec. 4.3): the
+/// model's GMM with the moved spatial means (Δμ_i = Σ_o a_{o,i} n_o) and the
+/// moved component indices. Every other component is bit-identical.
+pub fn adjusted_gmm(model: &TrainedModel, params: &ReproduceParams, tuning: &Tuning) -> Result<(Gmm, Vec<usize>), PlanError> {
+    validate_params(model, params)?;
+    let dim = model.dim;
+    let n = params.steps;
+    let scene = compile(&params.obstacles, dim)?;
+    let phases: Vec<f64> = (0..n).map(|j| j as f64 / (n - 1) as f64).collect();
+    let start = v3(params.start.as_deref().unwrap_or(&model.start));
+    let goal = v3(params.goal.as_deref().unwrap_or(&model.goal));
+    let (reference, _) = reference_path(&model.gmm, &phases, &start, &goal, tuning.end_blend);
+    let ctx = Ctx { scene: &scene, r: params.tool_radius, margin: params.margin, tuning, dim };
+    let h = phase_responsibilities(&model.gmm, &phases);
+    let ell = component_ellipses(model.gmm.components(), params.confidence);
+    let (_, moved, dmu) = adaptive(&ctx, &reference, &h, &ell, model.gmm.components());
+    let mut g = model.gmm.clone();
+    for &i in &moved {
+        let mut m = g.components()[i].mean.clone();
+        for d in 0..dim {
+            m[d + 1] += dmu[i][d];
+        }
+        g = g.with_mean(i, m);
+    }
+    Ok((g, moved))
 }
 
 pub(crate) struct Ctx<'a, 'b> {
@@ -459,7 +486,7 @@ impl Ctx<'_, '_> {
 /// is x_j = r_j + Σ_o p_{o,j} D_o(s_j) n_o, so it equals the unadjusted
 /// reference away from the obstacles; the push is iterated until every point
 /// clears (the worst point of each obstacle is lifted per iteration).
-fn adaptive(ctx: &Ctx, reference: &[V3], h: &[Vec<f64>], ell: &[Ellipse], comps: &[lfd_learn::Component]) -> (Vec<V3>, Vec<usize>) {
+fn adaptive(ctx: &Ctx, reference: &[V3], h: &[Vec<f64>], ell: &[Ellipse], comps: &[lfd_learn::Component]) -> (Vec<V3>, Vec<usize>, Vec<V3>) {
     let n = reference.len();
     let k = comps.len();
     let no = ctx.scene.len();
@@ -467,7 +494,7 @@ fn adaptive(ctx: &Ctx, reference: &[V3], h: &[Vec<f64>], ell: &[Ellipse], comps:
     let planned = ctx.planned();
     let goal_target = planned + tu.overshoot;
     if no == 0 {
-        return (reference.to_vec(), vec![]);
+        return (reference.to_vec(), vec![], vec![V3::zeros(); k]);
     }
     let debug = std::env::var_os("LFD_PLAN_DEBUG").is_some();
     // affected components per obstacle (sec. 4.3): ellipse within d_th of the grown obstacle
@@ -553,13 +580,17 @@ fn adaptive(ctx: &Ctx, reference: &[V3], h: &[Vec<f64>], ell: &[Ellipse], comps:
         let mut any = false;
         for (oi, o) in ctx.scene.iter().enumerate() {
             let mut worst: Option<(usize, f64, V3)> = None;
+            let mut violating: Vec<(usize, f64)> = vec![];
             for j in 1..n - 1 {
                 if o.point_lower_bound(&x[j]) - ctx.r >= planned {
                     continue;
                 }
                 let (c, nrm) = ctx.clearance(o, &x[j]);
-                if c < planned && worst.as_ref().is_none_or(|(_, wc, _)| c < *wc) {
-                    worst = Some((j, c, nrm));
+                if c < planned {
+                    violating.push((j, c));
+                    if worst.as_ref().is_none_or(|(_, wc, _)| c < *wc) {
+                        worst = Some((j, c, nrm));
+                    }
                 }
             }
             let Some((j, c, nrm)) = worst else { continue };
@@ -571,7 +602,8 @@ fn adaptive(ctx: &Ctx, reference: &[V3], h: &[Vec<f64>], ell: &[Ellipse], comps:
                 let t = reference[b] - reference[a];
                 let t = if t.norm() > 1e-12 { t.normalize() } else { V3::x() };
                 let p = x[j];
-                let dir = ctx.across(&t).into_iter().map(|d| (o.geom.support_value(&d) - p.dot(&d), d)).min_by(|a, b| a.0.total_cmp(&b.0)).map(|(_, d)| d).unwrap_or(nrm);
+                let _ = p;
+                let dir = best_direction(ctx, o, &x, &t, goal_target).unwrap_or(nrm);
                 let (pr, tmax) = profile(ctx, o, &x, &dir, goal_target, &arc, fade);
                 dirs[oi] = Some(dir);
                 prof[oi] = pr;
@@ -583,22 +615,40 @@ fn adaptive(ctx: &Ctx, reference: &[V3], h: &[Vec<f64>], ell: &[Ellipse], comps:
                 }
                 continue;
             }
-            let dir = dirs[oi].unwrap_or(nrm);
             if planned - c < tu.guard_residual {
                 continue; // small residual: left to the guard
             }
-            let w = prof[oi][j];
-            if w < 0.05 {
-                continue; // not reachable by this obstacle's field: left to the guard
-            }
+            let Some(dir) = dirs[oi] else { continue };
             any = true;
-            let gain = dir.dot(&nrm).max(0.5);
-            height[oi] += (goal_target - c) / gain / w.max(0.5);
-            let cap = 2.0 * (o.radius + ctx.r + planned + tu.window_buffer);
-            height[oi] = height[oi].min(cap);
-            push[oi] = solve(oi, &dir, &prof[oi], height[oi]);
+            // raise the profile where the path still violates: the weight that
+            // adds the missing shift t_j along n_o at the current field value D_j
+            let mut raise: f64 = 1.0;
+            let tmax = o.geom.support_value(&dir) + ctx.r + goal_target + 1e-4;
+            for &(j, c) in &violating {
+                if planned - c < tu.guard_residual {
+                    continue;
+                }
+                let t = need_along(ctx, o, &x[j], &dir, goal_target, tmax);
+                let dj: f64 = (0..k).map(|i| h[j][i] * push[oi][i]).sum();
+                if dj <= 1e-9 {
+                    continue;
+                }
+                let want = (prof[oi][j] * dj + t) / dj;
+                if want > 1.0 {
+                    raise = raise.max(want);
+                }
+                let want = want.min(1.0);
+                if want > prof[oi][j] {
+                    spread(&mut prof[oi], j, want, &arc, fade);
+                }
+            }
+            if raise > 1.0 {
+                let cap = 2.0 * (o.radius + ctx.r + planned + tu.window_buffer);
+                height[oi] = (height[oi] * raise).min(cap);
+                push[oi] = solve(oi, &dir, &prof[oi], height[oi]);
+            }
             if debug {
-                eprintln!("obst {oi} j {j} c {c:.5} w {w:.3} gain {gain:.3} height {:.5}", height[oi]);
+                eprintln!("obst {oi} worst {j} c {c:.5} raise {raise:.3} height {:.5}", height[oi]);
             }
         }
         if !any {
@@ -609,7 +659,74 @@ fn adaptive(ctx: &Ctx, reference: &[V3], h: &[Vec<f64>], ell: &[Ellipse], comps:
     follow(ctx, &mut x);
     guard(ctx, &mut x);
     let moved: Vec<usize> = (0..k).filter(|&i| (0..no).any(|o| push[o][i] != 0.0)).collect();
-    (x, moved)
+    let dmu: Vec<V3> = (0..k).map(|i| (0..no).filter_map(|o| dirs[o].map(|d| d * push[o][i])).sum()).collect();
+    (x, moved, dmu)
+}
+
+/// Push direction of one obstacle: among the directions across the path
+/// tangent `t` (both sides; in 2-D also tilted by ±22.5° and ±45° towards the
+/// tangent), the one whose straight shift of the path clears the obstacle
+/// with the least squared displacement Σ_j t_j².
+fn best_direction(ctx: &Ctx, o: &SceneObstacle, x: &[V3], t: &V3, target: f64) -> Option<V3> {
+    let mut cands = vec![];
+    for a in ctx.across(t) {
+        if ctx.dim == 2 {
+            for ang in [-45.0f64, -22.5, 0.0, 22.5, 45.0] {
+                let r = ang.to_radians();
+                cands.push((a * r.cos() + t * r.sin()).normalize());
+            }
+        } else {
+            cands.push(a);
+        }
+    }
+    let near: Vec<&V3> = x.iter().filter(|p| o.point_lower_bound(p) - ctx.r < target).filter(|p| ctx.clearance(o, p).0 < target).collect();
+    cands
+        .into_iter()
+        .map(|d| {
+            let tmax = o.geom.support_value(&d) + ctx.r + target + 1e-4;
+            let cost: f64 = near.iter().map(|p| need_along(ctx, o, p, &d, target, tmax).powi(2)).sum();
+            (cost, d)
+        })
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, d)| d)
+}
+
+/// Shift along `dir` that point `p` needs to reach clearance `target` from
+/// obstacle `o` (bisection: the clearance along a line is convex).
+fn need_along(ctx: &Ctx, o: &SceneObstacle, p: &V3, dir: &V3, target: f64, tmax: f64) -> f64 {
+    if ctx.clearance(o, p).0 >= target {
+        return 0.0;
+    }
+    let (mut lo, mut hi) = (0.0, (tmax - p.dot(dir)).max(0.0));
+    for _ in 0..40 {
+        let mid = 0.5 * (lo + hi);
+        if ctx.clearance(o, &(p + dir * mid)).0 >= target {
+            hi = mid
+        } else {
+            lo = mid
+        }
+    }
+    hi
+}
+
+/// Raises profile value at `j` to `v` and its neighbours by the smoothstep envelope.
+fn spread(p: &mut [f64], j: usize, v: f64, arc: &[f64], fade: f64) {
+    let n = p.len();
+    p[j] = p[j].max(v);
+    for kk in (0..j).rev() {
+        let d = arc[j] - arc[kk];
+        if d >= fade {
+            break;
+        }
+        p[kk] = p[kk].max(v * (1.0 - smooth(d / fade)));
+    }
+    for kk in j + 1..n {
+        let d = arc[kk] - arc[j];
+        if d >= fade {
+            break;
+        }
+        p[kk] = p[kk].max(v * (1.0 - smooth(d / fade)));
+    }
 }
 
 /// Localisation profile of one obstacle (see [`adaptive`]): the normalised
@@ -618,21 +735,7 @@ fn adaptive(ctx: &Ctx, reference: &[V3], h: &[Vec<f64>], ell: &[Ellipse], comps:
 fn profile(ctx: &Ctx, o: &SceneObstacle, x: &[V3], dir: &V3, target: f64, arc: &[f64], fade: f64) -> (Vec<f64>, f64) {
     let n = x.len();
     let tmax = o.geom.support_value(dir) + ctx.r + target + 1e-4;
-    let need: Vec<f64> = x
-        .iter()
-        .map(|p| {
-            if o.point_lower_bound(p) - ctx.r >= target || ctx.clearance(o, p).0 >= target {
-                return 0.0;
-            }
-            // clearance along p + t·dir is convex in t: bisect the exit point
-            let (mut lo, mut hi) = (0.0, (tmax - p.dot(dir)).max(0.0));
-            for _ in 0..40 {
-                let mid = 0.5 * (lo + hi);
-                if ctx.clearance(o, &(p + dir * mid)).0 >= target { hi = mid } else { lo = mid }
-            }
-            hi
-        })
-        .collect();
+    let need: Vec<f64> = x.iter().map(|p| if o.point_lower_bound(p) - ctx.r >= target { 0.0 } else { need_along(ctx, o, p, dir, target, tmax) }).collect();
     let tm = need.iter().copied().fold(0.0, f64::max);
     if tm <= 0.0 {
         return (vec![0.0; n], 0.0);
@@ -640,22 +743,8 @@ fn profile(ctx: &Ctx, o: &SceneObstacle, x: &[V3], dir: &V3, target: f64, arc: &
     let p: Vec<f64> = need.iter().map(|t| t / tm).collect();
     let mut out = p.clone();
     for j in 0..n {
-        if p[j] <= 0.0 {
-            continue;
-        }
-        for kk in (0..j).rev() {
-            let d = arc[j] - arc[kk];
-            if d >= fade {
-                break;
-            }
-            out[kk] = out[kk].max(p[j] * (1.0 - smooth(d / fade)));
-        }
-        for kk in j + 1..n {
-            let d = arc[kk] - arc[j];
-            if d >= fade {
-                break;
-            }
-            out[kk] = out[kk].max(p[j] * (1.0 - smooth(d / fade)));
+        if p[j] > 0.0 {
+            spread(&mut out, j, p[j], arc, fade);
         }
     }
     (out, tm)
@@ -676,10 +765,7 @@ fn follow(ctx: &Ctx, x: &mut [V3]) {
                 continue;
             }
             let (c, nrm) = ctx.clearance(o, p);
-            if c < c0 {
-                let f = if c <= cp { 1.0 } else { ((1.0 / c - 1.0 / c0) / (1.0 / cp - 1.0 / c0)).clamp(0.0, 1.0) };
-                *p += nrm * ((c0 - c) * f).max(0.0);
-            }
+            *p += nrm * follow_displacement(c, cp, c0);
         }
     }
 }
@@ -729,6 +815,32 @@ fn guard(ctx: &Ctx, x: &mut [V3]) {
     }
 }
 
+/// Magnitude of the classic repulsive force (Eq. 18) at clearance `c`:
+/// k (1/c − 1/d₀) / c² for c ≤ d₀, else 0 (c is clamped to ≥ 0.1 mm so that
+/// the force stays finite when the tool touches or penetrates).
+pub fn classic_repulsion(c: f64, d0: f64, k: f64) -> f64 {
+    if c >= d0 {
+        return 0.0;
+    }
+    let c = c.max(1e-4);
+    k * (1.0 / c - 1.0 / d0) / (c * c)
+}
+
+/// Classic attractive force (Eq. 16): η ρ towards the goal, as a vector η (goal − x).
+pub fn classic_attraction(x: &[f64], goal: &[f64], eta: f64) -> Vec<f64> {
+    x.iter().zip(goal).map(|(a, g)| eta * (g - a)).collect()
+}
+
+/// Displacement of the following step (see `follow`): (c₀ − c)·f(c) with
+/// f = 1 for c ≤ c_p, f = (1/c − 1/c₀)/(1/c_p − 1/c₀) between, 0 for c ≥ c₀.
+pub fn follow_displacement(c: f64, cp: f64, c0: f64) -> f64 {
+    if c >= c0 {
+        return 0.0;
+    }
+    let f = if c <= cp { 1.0 } else { ((1.0 / c - 1.0 / c0) / (1.0 / cp - 1.0 / c0)).clamp(0.0, 1.0) };
+    ((c0 - c) * f).max(0.0)
+}
+
 /// Classic APF follower (Eq. 14-21) tracking the moving reference point.
 /// Returns the path (last waypoint pinned to the goal) and the distance from
 /// the goal at which the follower ended.
@@ -748,10 +860,7 @@ fn apf_follow(ctx: &Ctx, reference: &[V3], start: &V3, goal: &V3) -> (Vec<V3>, f
                     continue;
                 }
                 let (c, nrm) = ctx.clearance(o, &x);
-                if c < tu.apf_d0 {
-                    let c = c.max(1e-4);
-                    step += nrm * (tu.apf_k * (1.0 / c - 1.0 / tu.apf_d0) / (c * c));
-                }
+                step += nrm * classic_repulsion(c, tu.apf_d0, tu.apf_k);
             }
             let len = step.norm();
             if len > tu.apf_max_step {
@@ -764,6 +873,24 @@ fn apf_follow(ctx: &Ctx, reference: &[V3], start: &V3, goal: &V3) -> (Vec<V3>, f
     let ge = (x - goal).norm();
     out[n - 1] = *goal;
     (out, ge)
+}
+
+/// Verifies any path (positions of dimension `dim`) against obstacles: the
+/// same check [`reproduce`] applies to its own answers. `goal` is the goal
+/// the path must end at; `reference` (same length) gives the deviations.
+pub fn verify_path(dim: usize, path: &[Vec<f64>], reference: &[Vec<f64>], goal: &[f64], obstacles: &[Obstacle], tool_radius: f64, margin: f64) -> Result<Verification, PlanError> {
+    if path.is_empty() || path.len() != reference.len() {
+        return Err(PlanError::InvalidParameter { name: "path", problem: "path and reference must be non-empty and of equal length".into() });
+    }
+    for o in obstacles {
+        o.validate(dim)?;
+    }
+    let scene = compile(obstacles, dim)?;
+    let tuning = Tuning::default();
+    let ctx = Ctx { scene: &scene, r: tool_radius, margin, tuning: &tuning, dim };
+    let p: Vec<V3> = path.iter().map(|q| v3(q)).collect();
+    let r: Vec<V3> = reference.iter().map(|q| v3(q)).collect();
+    Ok(verify(&ctx, &p, &r, &p[0].clone(), &v3(goal), 0.0, vec![]))
 }
 
 /// Verifies a path: swept clearance per obstacle, goal error, deviation from
