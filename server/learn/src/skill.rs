@@ -419,6 +419,62 @@ mod tests {
     }
 
     #[test]
+    fn bad_parameters_say_what_to_change() {
+        let e = train(
+            &demos(),
+            &TrainConfig {
+                components: ComponentChoice::Fixed(301),
+                ..TrainConfig::default()
+            },
+            &mut |_| {},
+        )
+        .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "invalid parameter components: K=301 exceeds the 298 distinct samples; lower K"
+        );
+        let e = train(
+            &demos(),
+            &TrainConfig {
+                tolerance: f64::NAN,
+                ..TrainConfig::default()
+            },
+            &mut |_| {},
+        )
+        .unwrap_err();
+        assert!(
+            matches!(
+                e,
+                LearnError::InvalidParameter {
+                    name: "tolerance",
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        let e = train(
+            &demos(),
+            &TrainConfig {
+                restarts: 0,
+                ..TrainConfig::default()
+            },
+            &mut |_| {},
+        )
+        .unwrap_err();
+        assert!(
+            matches!(
+                e,
+                LearnError::InvalidParameter {
+                    name: "restarts",
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        assert!(train(&[], &TrainConfig::default(), &mut |_| {}).is_err());
+    }
+
+    #[test]
     fn bad_ranges_are_rejected() {
         for (min, max) in [(0, 3), (4, 2), (1, 1000)] {
             let cfg = TrainConfig {
