@@ -55,6 +55,44 @@ impl Default for TrainConfig {
     }
 }
 
+impl TrainConfig {
+    /// Checks every option without touching data (so a service can reject a
+    /// request before streaming progress), with messages that say what to
+    /// change. [`train`] calls it first.
+    pub fn validate(&self) -> Result<(), LearnError> {
+        self.align.validate()?;
+        let k = match &self.components {
+            ComponentChoice::Fixed(k) => *k,
+            ComponentChoice::Select { min, max, .. } => {
+                if *min == 0 || min > max {
+                    return Err(LearnError::InvalidParameter {
+                        name: "components",
+                        problem: format!(
+                            "range {min}..={max} is empty or starts at 0; use 1 <= min <= max"
+                        ),
+                    });
+                }
+                if *max > MAX_COMPONENTS {
+                    return Err(LearnError::InvalidParameter {
+                        name: "max_components",
+                        problem: format!("{max} exceeds the limit of {MAX_COMPONENTS}; lower it"),
+                    });
+                }
+                *min
+            }
+        };
+        GmmParams {
+            n_components: k,
+            max_iter: self.max_iter,
+            tolerance: self.tolerance,
+            reg_covar: self.reg_covar,
+            n_init: self.restarts,
+            seed: self.seed,
+        }
+        .validate()
+    }
+}
+
 /// Progress events of [`train`].
 #[derive(Debug, Clone, PartialEq)]
 pub enum TrainEvent {
@@ -133,6 +171,7 @@ pub fn train(
     config: &TrainConfig,
     progress: &mut dyn FnMut(TrainEvent),
 ) -> Result<TrainedModel, LearnError> {
+    config.validate()?;
     let dim = crate::demo::validate_set(demos)?;
     let aligned = crate::align(demos, &config.align)?;
     progress(TrainEvent::Aligned {
@@ -472,6 +511,15 @@ mod tests {
             "{e}"
         );
         assert!(train(&[], &TrainConfig::default(), &mut |_| {}).is_err());
+        assert!(TrainConfig::default().validate().is_ok());
+        assert!(
+            TrainConfig {
+                components: ComponentChoice::Fixed(0),
+                ..TrainConfig::default()
+            }
+            .validate()
+            .is_err()
+        );
     }
 
     #[test]
