@@ -1,2 +1,537 @@
-//! `lfd`: command-line client.
-fn main() {}
+//! `lfd`: the command-line client of the skill service (CONTRACTS §4).
+//!
+//! Every command takes the global `--server URL` (default
+//! `http://127.0.0.1:50051`, env `LFD_SERVER`) before or after the
+//! subcommand, and `--json`, with which exactly one JSON document is printed
+//! on stdout (progress and logs go to stderr, and are silenced by `--json`).
+//! Errors go to stderr as `error: ...` (gRPC errors as
+//! `error: <code>: <message>`) with a non-zero exit status.
+#![warn(missing_docs)]
+
+mod bench;
+mod convert;
+mod demo_csv;
+mod inproc;
+mod plot;
+mod rpc;
+mod scen;
+mod scen_local;
+mod ui;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use convert::{reproduction_json, response_to_domain, short_name, skill_json};
+use lfd_proto::v1 as pb;
+use serde_json::json;
+use std::path::PathBuf;
+use ui::Ui;
+
+/// Default server address.
+pub const DEFAULT_SERVER: &str = "http://127.0.0.1:50051";
+
+#[derive(Parser, Debug)]
+#[command(name = "lfd", version, about = "Client of the lfd skill service: skills, demonstrations, training, collision-free reproduction, scenarios, benchmarks, plots.")]
+struct Cli {
+    /// Server address [default: http://127.0.0.1:50051]
+    #[arg(long, global = true, env = "LFD_SERVER", value_name = "URL")]
+    server: Option<String>,
+    /// Print exactly one JSON document on stdout (progress and logs are silenced).
+    #[arg(long, global = true)]
+    json: bool,
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand, Debug)]
+enum Cmd {
+    /// Create, list, read and delete skills.
+    #[command(subcommand)]
+    Skill(SkillCmd),
+    /// Upload demonstrations.
+    #[command(subcommand)]
+    Demo(DemoCmd),
+    /// Train a skill on its demonstrations (progress shown).
+    Train(TrainArgs),
+    /// Plan a collision-free reproduction of a trained skill.
+    Reproduce(ReproduceArgs),
+    /// Run scenario files.
+    #[command(subcommand)]
+    Scenario(ScenarioCmd),
+    /// Benchmark fit, GMR, reproduce and RPC on a scenario (CONTRACTS §4).
+    Bench(bench::BenchArgs),
+    /// Run every scenario in a directory and print the comparison table.
+    Eval(EvalArgs),
+    /// Draw demonstrations, GMM ellipses, reference, reproduction and obstacles (SVG or PNG).
+    Plot(PlotArgs),
+}
+
+#[derive(Subcommand, Debug)]
+enum SkillCmd {
+    /// Create an empty skill.
+    Create {
+        /// Skill id: 1-63 characters of [a-z0-9-_.].
+        name: String,
+        /// Task-space dimension (2 = table plane, 3 = space).
+        #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(i32).range(2..=3))]
+        dimension: i32,
+        /// Free-text description.
+        #[arg(long, default_value = "")]
+        description: String,
+    },
+    /// List skills.
+    List,
+    /// Show one skill (with its model and training report).
+    Get {
+        /// Skill id.
+        name: String,
+    },
+    /// Delete a skill and all its revisions.
+    Delete {
+        /// Skill id.
+        name: String,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+enum DemoCmd {
+    /// Upload CSV demonstrations (t,x,y | t,x,y,z | t,right_j0..right_j6), one file per demonstration.
+    Upload {
+        /// Skill id.
+        name: String,
+        /// CSV files.
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+    },
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug)]
+enum CriterionArg {
+    Bic,
+    Aic,
+}
+
+#[derive(Args, Debug)]
+struct TrainArgs {
+    /// Skill id.
+    name: String,
+    /// Fixed number of components K.
+    #[arg(long, conflicts_with_all = ["criterion", "max_components"])]
+    components: Option<i32>,
+    /// Choose K by this criterion (default bic).
+    #[arg(long, value_enum)]
+    criterion: Option<CriterionArg>,
+    /// Largest K tried by the criterion (default 10).
+    #[arg(long)]
+    max_components: Option<i32>,
+    /// Seed of every random choice.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+/// Avoidance method.
+#[derive(ValueEnum, Clone, Copy, Debug, Default)]
+pub enum MethodArg {
+    /// Component adjustment + modified APF (default).
+    #[default]
+    Adaptive,
+    /// The paper's Eq. 27 literally.
+    PaperEq27,
+    /// Classic Khatib APF.
+    ClassicApf,
+    /// Plain GMR mean.
+    None,
+}
+
+impl MethodArg {
+    /// Proto enum.
+    pub fn pb(self) -> pb::PlanningMethod {
+        match self {
+            MethodArg::Adaptive => pb::PlanningMethod::Adaptive,
+            MethodArg::PaperEq27 => pb::PlanningMethod::PaperEq27,
+            MethodArg::ClassicApf => pb::PlanningMethod::ClassicApf,
+            MethodArg::None => pb::PlanningMethod::None,
+        }
+    }
+}
+
+fn parse_point(s: &str) -> std::result::Result<Vec<f64>, String> {
+    let v: std::result::Result<Vec<f64>, _> = s.split(',').map(|p| p.trim().parse::<f64>()).collect();
+    match v {
+        Ok(v) if (2..=3).contains(&v.len()) && v.iter().all(|x| x.is_finite()) => Ok(v),
+        _ => Err(format!("'{s}' is not a point; write x,y or x,y,z in metres")),
+    }
+}
+
+#[derive(Args, Debug)]
+struct ReproduceArgs {
+    /// Skill id (or `skill@alias`).
+    name: String,
+    /// Start x,y[,z] (default: mean start of the demonstrations).
+    #[arg(long, value_parser = parse_point, allow_hyphen_values = true)]
+    start: Option<Vec<f64>>,
+    /// Goal x,y[,z] (default: mean goal of the demonstrations).
+    #[arg(long, value_parser = parse_point, allow_hyphen_values = true)]
+    goal: Option<Vec<f64>>,
+    /// JSON file `{"obstacles": [...]}` in the scenario format.
+    #[arg(long)]
+    obstacles: Option<PathBuf>,
+    /// Number of waypoints (start and goal included).
+    #[arg(long, default_value_t = 200)]
+    steps: i32,
+    /// Tool radius, metres.
+    #[arg(long, default_value_t = 0.004)]
+    tool_radius: f64,
+    /// Clearance beyond touching, metres.
+    #[arg(long, default_value_t = 0.001)]
+    margin: f64,
+    /// Avoidance method.
+    #[arg(long, value_enum, default_value_t = MethodArg::Adaptive)]
+    method: MethodArg,
+    /// Confidence scale of the component ellipses, standard deviations.
+    #[arg(long, default_value_t = 2.0)]
+    confidence: f64,
+}
+
+#[derive(Subcommand, Debug)]
+enum ScenarioCmd {
+    /// Create a fresh skill from the scenario, train, reproduce, print the result.
+    /// With --server every step goes through the RPCs; without it, in-process on a temporary store.
+    Run {
+        /// Scenario file.
+        file: PathBuf,
+        /// Also draw the result to this .svg/.png file.
+        #[arg(long)]
+        plot: Option<PathBuf>,
+        /// Avoidance method.
+        #[arg(long, value_enum, default_value_t = MethodArg::Adaptive)]
+        method: MethodArg,
+        /// With --server: keep the created skill instead of deleting it afterwards.
+        #[arg(long)]
+        keep: bool,
+    },
+}
+
+#[derive(Args, Debug)]
+struct EvalArgs {
+    /// Directory of scenario files (*.json).
+    dir: PathBuf,
+}
+
+#[derive(Args, Debug)]
+struct PlotArgs {
+    /// Skill id on the server (draws model, reference and reproduction; the server keeps no raw samples).
+    #[arg(required_unless_present = "scenario", conflicts_with = "scenario")]
+    name: Option<String>,
+    /// Scenario file: trains and reproduces in-process and draws everything, demonstrations included.
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    /// With NAME: obstacles file for the reproduction.
+    #[arg(long)]
+    obstacles: Option<PathBuf>,
+    /// Output file, .svg or .png.
+    #[arg(long)]
+    out: PathBuf,
+    /// Ellipse confidence scale, standard deviations.
+    #[arg(long, default_value_t = 2.0)]
+    confidence: f64,
+    /// Avoidance method.
+    #[arg(long, value_enum, default_value_t = MethodArg::Adaptive)]
+    method: MethodArg,
+}
+
+fn print_json(v: &serde_json::Value) {
+    println!("{}", serde_json::to_string_pretty(v).expect("serialisable"));
+}
+
+/// Formats an error for stderr: gRPC statuses as `<code>: <message>`.
+fn describe(e: &anyhow::Error) -> String {
+    for cause in e.chain() {
+        if let Some(s) = cause.downcast_ref::<tonic::Status>() {
+            let code = format!("{:?}", s.code());
+            let code = snake_upper(&code);
+            let ctx = if e.to_string() != s.to_string() && !e.to_string().starts_with("status:") {
+                format!(" ({e})")
+            } else {
+                String::new()
+            };
+            return format!("{code}: {}{ctx}", s.message());
+        }
+    }
+    format!("{e:#}")
+}
+
+fn snake_upper(camel: &str) -> String {
+    let mut out = String::new();
+    for (i, c) in camel.chars().enumerate() {
+        if c.is_uppercase() && i > 0 {
+            out.push('_');
+        }
+        out.push(c.to_ascii_uppercase());
+    }
+    out
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .expect("tokio runtime");
+    let code = match rt.block_on(run(cli)) {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("error: {}", describe(&e));
+            1
+        }
+    };
+    std::process::exit(code);
+}
+
+async fn run(cli: Cli) -> Result<()> {
+    let ui = Ui::new(cli.json);
+    let server = cli.server.clone();
+    let url = || server.clone().unwrap_or_else(|| DEFAULT_SERVER.to_string());
+    match cli.cmd {
+        Cmd::Skill(c) => {
+            let mut client = rpc::connect(&url()).await?;
+            match c {
+                SkillCmd::Create {
+                    name,
+                    dimension,
+                    description,
+                } => {
+                    let s = rpc::create(&mut client, &name, dimension, &description).await?;
+                    if cli.json {
+                        print_json(&skill_json(&s));
+                    } else {
+                        println!("created {} (dimension {}, revision {})", s.name, s.dimension, s.revision);
+                    }
+                }
+                SkillCmd::List => {
+                    let skills = rpc::list(&mut client).await?;
+                    if cli.json {
+                        print_json(&json!({"skills": skills.iter().map(skill_json).collect::<Vec<_>>()}));
+                    } else {
+                        println!("{:<32} {:>3} {:>9} {:>10} {:>5}", "NAME", "DIM", "REVISION", "STATE", "DEMOS");
+                        for s in &skills {
+                            println!(
+                                "{:<32} {:>3} {:>9} {:>10} {:>5}",
+                                short_name(&s.name),
+                                s.dimension,
+                                s.revision,
+                                skill_json(s)["state"].as_str().unwrap_or(""),
+                                s.demonstrations.len()
+                            );
+                        }
+                    }
+                }
+                SkillCmd::Get { name } => {
+                    let s = rpc::get(&mut client, &name).await?;
+                    if cli.json {
+                        print_json(&skill_json(&s));
+                    } else {
+                        let j = skill_json(&s);
+                        println!(
+                            "{}  dimension {}  revision {}  etag {}  state {}",
+                            s.name, s.dimension, s.revision, s.etag, j["state"].as_str().unwrap_or("")
+                        );
+                        if !s.description.is_empty() {
+                            println!("  {}", s.description);
+                        }
+                        for d in &s.demonstrations {
+                            println!("  demo {:<24} {:>6} samples {:>8.3} s", d.id, d.samples, d.duration);
+                        }
+                        if let Some(r) = &s.training_report {
+                            print!("{}", rpc::report_table(r));
+                        }
+                    }
+                }
+                SkillCmd::Delete { name } => {
+                    rpc::delete(&mut client, &name).await?;
+                    if cli.json {
+                        print_json(&json!({"deleted": convert::resource_name(&name)}));
+                    } else {
+                        println!("deleted {}", convert::resource_name(&name));
+                    }
+                }
+            }
+        }
+        Cmd::Demo(DemoCmd::Upload { name, files }) => {
+            let demos = files.iter().map(|f| demo_csv::read(f)).collect::<Result<Vec<_>>>()?;
+            let mut client = rpc::connect(&url()).await?;
+            let r = rpc::upload(&mut client, &ui, &name, &demos).await?;
+            if cli.json {
+                print_json(&json!({
+                    "skill": r.skill.as_ref().map(skill_json),
+                    "demonstrations_received": r.demonstrations_received,
+                    "samples_received": r.samples_received,
+                }));
+            }
+        }
+        Cmd::Train(a) => {
+            let k = match (a.components, a.criterion, a.max_components) {
+                (Some(k), _, _) => rpc::KChoice::Fixed(k),
+                (None, None, None) => rpc::KChoice::Default,
+                (None, c, m) => rpc::KChoice::Select {
+                    criterion: match c {
+                        Some(CriterionArg::Aic) => pb::Criterion::Aic,
+                        _ => pb::Criterion::Bic,
+                    },
+                    max: m.unwrap_or(0),
+                },
+            };
+            let mut client = rpc::connect(&url()).await?;
+            let s = rpc::train(&mut client, &ui, &a.name, &k, a.seed).await?;
+            if cli.json {
+                print_json(&skill_json(&s));
+            } else {
+                println!("trained {} (revision {})", s.name, s.revision);
+                if let Some(r) = &s.training_report {
+                    print!("{}", rpc::report_table(r));
+                }
+            }
+        }
+        Cmd::Reproduce(a) => {
+            let obstacles = match &a.obstacles {
+                Some(p) => scen::load_obstacles(p)?,
+                None => vec![],
+            };
+            let mut client = rpc::connect(&url()).await?;
+            let req = pb::ReproduceRequest {
+                name: convert::resource_name(&a.name),
+                revision: 0,
+                start: a.start.unwrap_or_default(),
+                goal: a.goal.unwrap_or_default(),
+                obstacles: obstacles.iter().map(convert::obstacle_to_pb).collect(),
+                tool_radius: a.tool_radius,
+                margin: a.margin,
+                steps: a.steps,
+                method: a.method.pb() as i32,
+                confidence: a.confidence,
+                whole_arm: false,
+            };
+            let r = client.reproduce(req).await?.into_inner();
+            let (repro, (train_s, repro_s)) = response_to_domain(&r);
+            if cli.json {
+                print_json(&reproduction_json(&repro, train_s, repro_s));
+            } else {
+                print_summary(&repro, repro_s);
+            }
+        }
+        Cmd::Scenario(ScenarioCmd::Run {
+            file,
+            plot,
+            method,
+            keep,
+        }) => {
+            let sc = scen::load(&file)?;
+            let (repro, timing, model) = match &server {
+                Some(u) => {
+                    let mut client = rpc::connect(u).await?;
+                    scen::run_via_rpc(&mut client, &ui, &sc, method, !keep).await?
+                }
+                None => {
+                    let srv = inproc::InProcServer::start().await?;
+                    let mut client = rpc::connect(&srv.url).await?;
+                    let out = scen::run_via_rpc(&mut client, &ui, &sc, method, false).await;
+                    srv.shutdown().await;
+                    out?
+                }
+            };
+            if let Some(p) = &plot {
+                plot::write(p, &plot::Figure::from_parts(Some(&sc), model.as_ref(), Some(&repro), 2.0))?;
+                ui.line(format!("wrote {}", p.display()));
+            }
+            if cli.json {
+                print_json(&reproduction_json(&repro, timing.0, timing.1));
+            } else {
+                print_summary(&repro, timing.1);
+            }
+        }
+        Cmd::Bench(a) => {
+            let v = bench::run(&a, &ui).await?;
+            if cli.json {
+                print_json(&v);
+            } else {
+                println!("{}", bench::table(&v));
+            }
+        }
+        Cmd::Eval(a) => {
+            let v = scen::eval_dir(&a.dir)?;
+            if cli.json {
+                print_json(&v.0);
+            } else {
+                println!("{}", v.1);
+            }
+        }
+        Cmd::Plot(a) => {
+            let fig = if let Some(f) = &a.scenario {
+                let sc = scen::load(f)?;
+                let srv = inproc::InProcServer::start().await?;
+                let mut client = rpc::connect(&srv.url).await?;
+                let out = scen::run_via_rpc(&mut client, &ui, &sc, a.method, false).await;
+                srv.shutdown().await;
+                let (repro, _, model) = out?;
+                plot::Figure::from_parts(Some(&sc), model.as_ref(), Some(&repro), a.confidence)
+            } else {
+                let name = a.name.clone().context("give a skill NAME or --scenario FILE")?;
+                let mut client = rpc::connect(&url()).await?;
+                let skill = rpc::get(&mut client, &name).await?;
+                let Some(model) = skill.model.clone() else {
+                    bail!("skill {} is not trained; run `lfd train {}` first", skill.name, short_name(&skill.name));
+                };
+                let obstacles = match &a.obstacles {
+                    Some(p) => scen::load_obstacles(p)?,
+                    None => vec![],
+                };
+                let r = client
+                    .reproduce(pb::ReproduceRequest {
+                        name: skill.name.clone(),
+                        obstacles: obstacles.iter().map(convert::obstacle_to_pb).collect(),
+                        method: a.method.pb() as i32,
+                        confidence: a.confidence,
+                        ..Default::default()
+                    })
+                    .await?
+                    .into_inner();
+                let (repro, _) = response_to_domain(&r);
+                let mut fig = plot::Figure::from_parts(None, Some(&model), Some(&repro), a.confidence);
+                fig.set_obstacles(&obstacles);
+                fig.title = short_name(&skill.name).to_string();
+                fig
+            };
+            plot::write(&a.out, &fig)?;
+            if cli.json {
+                print_json(&json!({"out": a.out.display().to_string()}));
+            } else {
+                println!("wrote {}", a.out.display());
+            }
+        }
+    }
+    Ok(())
+}
+
+fn print_summary(r: &lfd_plan::Reproduction, reproduce_s: f64) {
+    let v = &r.verification;
+    println!(
+        "{}: {} waypoints; min clearance {}; goal error {:.4} mm; deviation max {:.3} mm, rms {:.3} mm; adjusted components {:?}; planned in {:.2} ms",
+        if v.success { "success" } else { "FAILED" },
+        r.trajectory.len(),
+        if v.min_clearance.is_finite() {
+            format!("{:.3} mm", v.min_clearance * 1e3)
+        } else {
+            "n/a (no obstacles)".into()
+        },
+        v.goal_error * 1e3,
+        v.max_deviation * 1e3,
+        v.rms_deviation * 1e3,
+        v.adjusted_components,
+        reproduce_s * 1e3,
+    );
+    for c in &v.clearances {
+        println!("  clearance to {:<12} {:.3} mm", c.obstacle_id, c.clearance * 1e3);
+    }
+    if let Some(reason) = &v.reason {
+        println!("  reason: {reason}");
+    }
+}

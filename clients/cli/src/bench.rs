@@ -1,0 +1,275 @@
+//! `lfd bench --scenario FILE --json`: the CONTRACTS §4 benchmark figures,
+//! measured in one process.
+//!
+//! - `fit`: the fixed EM workload (X = `[t/T, x, y(, z)]` per demonstration
+//!   sample, no alignment, K = `train.components` or 6, full covariances,
+//!   ridge 1e-6, k-means++ seeding, tolerance 1e-3 on the mean
+//!   log-likelihood gain, at most 100 iterations), median wall time.
+//! - `gmr`: conditional mean and covariance (Eq. 5-7) at `steps` phases.
+//! - `reproduce`: the whole planner (`lfd_plan::reproduce`: GMR, adjustment,
+//!   APF, verification), no RPC.
+//! - `rpc`: `Reproduce` over loopback gRPC against an in-process server on
+//!   127.0.0.1:0; several concurrent clients (one HTTP/2 connection each)
+//!   for a fixed duration; latency percentiles and total throughput. The
+//!   extra `empty_rpc` figure is the floor: `grpc.health.v1.Health/Check`
+//!   latency on one connection.
+use crate::inproc::InProcServer;
+use crate::ui::Ui;
+use crate::{MethodArg, rpc, scen};
+use anyhow::{Context, Result};
+use clap::Args;
+use lfd_learn::{ComponentChoice, GmmParams, TrainConfig};
+use lfd_plan::ReproduceParams;
+use serde_json::{Value, json};
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// Options of `lfd bench`.
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    /// Scenario file.
+    #[arg(long)]
+    pub scenario: PathBuf,
+    /// Repeats of the fit, GMR and reproduce measurements.
+    #[arg(long, default_value_t = 11)]
+    pub repeats: usize,
+    /// Concurrent RPC clients (one connection each).
+    #[arg(long, default_value_t = 8)]
+    pub clients: usize,
+    /// Seconds of RPC load.
+    #[arg(long, default_value_t = 3.0)]
+    pub rpc_seconds: f64,
+    /// Skip the RPC measurement.
+    #[arg(long)]
+    pub no_rpc: bool,
+}
+
+/// Median of durations, seconds.
+pub fn median(v: &mut [f64]) -> f64 {
+    percentile(v, 0.5)
+}
+
+/// Nearest-rank percentile of `v` (sorted in place), `q` in [0, 1].
+pub fn percentile(v: &mut [f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    let rank = ((q * v.len() as f64).ceil() as usize).clamp(1, v.len());
+    v[rank - 1]
+}
+
+/// The fit workload's data matrix: one row `[t/T, x, y(, z)]` per sample.
+pub fn fit_rows(sc: &crate::scen::Scenario) -> Vec<Vec<f64>> {
+    let mut rows = Vec::new();
+    for d in &sc.demonstrations {
+        let t = d.times();
+        let (t0, dur) = (t[0], d.duration());
+        for i in 0..d.len() {
+            let mut r = vec![(t[i] - t0) / dur];
+            r.extend_from_slice(d.position(i));
+            rows.push(r);
+        }
+    }
+    rows
+}
+
+fn bench_k(sc: &crate::scen::Scenario) -> usize {
+    match &sc.train {
+        ComponentChoice::Fixed(k) => *k,
+        _ => 6,
+    }
+}
+
+/// Runs every measurement and returns the JSON document.
+pub async fn run(a: &BenchArgs, ui: &Ui) -> Result<Value> {
+    let sc = scen::load(&a.scenario)?;
+    let repeats = a.repeats.max(1);
+
+    // fit
+    let rows = fit_rows(&sc);
+    let k = bench_k(&sc);
+    let params = GmmParams {
+        n_components: k,
+        max_iter: 100,
+        tolerance: 1e-3,
+        reg_covar: 1e-6,
+        n_init: 1,
+        seed: 0,
+    };
+    ui.line(format!("bench: fit K={k} on {} samples x {} repeats", rows.len(), repeats));
+    let mut times = Vec::new();
+    let mut last = None;
+    for _ in 0..repeats {
+        let t0 = Instant::now();
+        let r = params.fit(&rows, &mut |_, _| {}).context("fit workload failed")?;
+        times.push(t0.elapsed().as_secs_f64());
+        last = Some(r.1);
+    }
+    let fit_report = last.expect("at least one repeat");
+    let fit = json!({
+        "median_s": median(&mut times),
+        "iterations": fit_report.iterations,
+        "mean_log_likelihood": fit_report.mean_log_likelihood,
+        "samples": fit_report.samples,
+        "components": k,
+    });
+
+    // gmr, on the skill trained as the scenario says
+    let demos = sc.demonstrations.clone();
+    let config = TrainConfig {
+        components: sc.train.clone(),
+        ..Default::default()
+    };
+    let model = lfd_learn::train(&demos, &config, &mut |_| {}).context("training the scenario's skill failed")?;
+    let steps = sc.steps.max(2);
+    let phases: Vec<f64> = (0..steps).map(|i| i as f64 / (steps - 1) as f64).collect();
+    let mut times = Vec::new();
+    for _ in 0..repeats.max(5) {
+        let t0 = Instant::now();
+        let c = model.gmm.regress_phase(&phases);
+        times.push(t0.elapsed().as_secs_f64());
+        std::hint::black_box(c);
+    }
+    let gmr = json!({"median_s": median(&mut times), "points": steps});
+
+    // reproduce, no RPC
+    let rp = ReproduceParams {
+        start: sc.start.clone(),
+        goal: sc.goal.clone(),
+        obstacles: sc.obstacles.clone(),
+        tool_radius: sc.tool_radius,
+        margin: sc.margin,
+        steps,
+        ..Default::default()
+    };
+    let mut times = Vec::new();
+    for _ in 0..repeats {
+        let t0 = Instant::now();
+        let r = lfd_plan::reproduce(&model, &rp).context("reproduce failed")?;
+        times.push(t0.elapsed().as_secs_f64());
+        std::hint::black_box(r);
+    }
+    let reproduce = json!({"median_s": median(&mut times), "obstacles": sc.obstacles.len()});
+
+    let mut out = json!({"fit": fit, "gmr": gmr, "reproduce": reproduce});
+    if !a.no_rpc {
+        let (rpc, empty) = bench_rpc(&sc, a, ui).await?;
+        out["rpc"] = rpc;
+        out["empty_rpc"] = empty;
+    }
+    out["scenario"] = json!(sc.name);
+    Ok(out)
+}
+
+async fn bench_rpc(sc: &crate::scen::Scenario, a: &BenchArgs, ui: &Ui) -> Result<(Value, Value)> {
+    let srv = InProcServer::start().await?;
+    let result = async {
+        let mut client = rpc::connect(&srv.url).await?;
+        let quiet = Ui { json: true, tty: false };
+        let id = scen::fresh_skill_id(sc);
+        let skill = rpc::create(&mut client, &id, sc.dimension as i32, "bench").await?;
+        rpc::upload(&mut client, &quiet, &skill.name, &scen::demo_files(sc)).await?;
+        rpc::train(&mut client, &quiet, &skill.name, &scen::k_choice(sc), 0).await?;
+        let req = scen::reproduce_request(sc, &skill.name, MethodArg::Adaptive);
+        // Warm-up (model cache, connection).
+        for _ in 0..20 {
+            client.reproduce(req.clone()).await?;
+        }
+        let clients = a.clients.max(1);
+        ui.line(format!("bench: rpc Reproduce, {clients} clients for {:.1} s", a.rpc_seconds));
+        let deadline = Duration::from_secs_f64(a.rpc_seconds.max(0.1));
+        let mut tasks = Vec::new();
+        let start = Instant::now();
+        for _ in 0..clients {
+            let mut c = rpc::connect(&srv.url).await?;
+            let req = req.clone();
+            tasks.push(tokio::spawn(async move {
+                let mut lat = Vec::new();
+                while start.elapsed() < deadline {
+                    let t0 = Instant::now();
+                    c.reproduce(req.clone()).await?;
+                    lat.push(t0.elapsed().as_secs_f64());
+                }
+                Ok::<_, tonic::Status>(lat)
+            }));
+        }
+        let mut lat = Vec::new();
+        for t in tasks {
+            lat.extend(t.await??);
+        }
+        let wall = start.elapsed().as_secs_f64();
+        let n = lat.len();
+        let rpc = json!({
+            "p50_s": percentile(&mut lat, 0.5),
+            "p99_s": percentile(&mut lat, 0.99),
+            "throughput_per_s": n as f64 / wall,
+            "clients": clients,
+            "requests": n,
+            "obstacles": sc.obstacles.len(),
+            "steps": sc.steps,
+        });
+        // Empty-RPC floor: health Check, one connection, sequential.
+        let ch = rpc::channel(&srv.url).await?;
+        let mut h = tonic_health::pb::health_client::HealthClient::new(ch);
+        let hreq = tonic_health::pb::HealthCheckRequest { service: String::new() };
+        for _ in 0..50 {
+            h.check(hreq.clone()).await?;
+        }
+        let mut hl = Vec::new();
+        for _ in 0..2000 {
+            let t0 = Instant::now();
+            h.check(hreq.clone()).await?;
+            hl.push(t0.elapsed().as_secs_f64());
+        }
+        let empty = json!({"p50_s": percentile(&mut hl, 0.5), "p99_s": percentile(&mut hl, 0.99), "requests": hl.len()});
+        Ok::<_, anyhow::Error>((rpc, empty))
+    }
+    .await;
+    srv.shutdown().await;
+    result
+}
+
+fn fmt_s(v: &Value) -> String {
+    match v.as_f64() {
+        Some(s) if s < 1e-3 => format!("{:.1} µs", s * 1e6),
+        Some(s) if s < 1.0 => format!("{:.3} ms", s * 1e3),
+        Some(s) => format!("{s:.3} s"),
+        None => "-".into(),
+    }
+}
+
+/// Human-readable table of the figures.
+pub fn table(v: &Value) -> String {
+    let mut s = String::new();
+    s.push_str("| figure | value |\n|---|---|\n");
+    s.push_str(&format!(
+        "| fit (K={}, {} samples, {} iterations, mean LL {:.4}) | {} |\n",
+        v["fit"]["components"], v["fit"]["samples"], v["fit"]["iterations"],
+        v["fit"]["mean_log_likelihood"].as_f64().unwrap_or(f64::NAN), fmt_s(&v["fit"]["median_s"])
+    ));
+    s.push_str(&format!("| GMR at {} points | {} |\n", v["gmr"]["points"], fmt_s(&v["gmr"]["median_s"])));
+    s.push_str(&format!("| reproduce, {} obstacles, no RPC | {} |\n", v["reproduce"]["obstacles"], fmt_s(&v["reproduce"]["median_s"])));
+    if v.get("rpc").is_some() {
+        s.push_str(&format!("| Reproduce RPC p50 ({} clients) | {} |\n", v["rpc"]["clients"], fmt_s(&v["rpc"]["p50_s"])));
+        s.push_str(&format!("| Reproduce RPC p99 | {} |\n", fmt_s(&v["rpc"]["p99_s"])));
+        s.push_str(&format!("| Reproduce RPC throughput | {:.0} req/s |\n", v["rpc"]["throughput_per_s"].as_f64().unwrap_or(0.0)));
+        s.push_str(&format!("| empty RPC (health Check) p50 / p99 | {} / {} |\n", fmt_s(&v["empty_rpc"]["p50_s"]), fmt_s(&v["empty_rpc"]["p99_s"])));
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nearest_rank_percentiles() {
+        let mut v: Vec<f64> = (1..=100).map(|i| i as f64).collect();
+        assert_eq!(percentile(&mut v, 0.5), 50.0);
+        assert_eq!(percentile(&mut v, 0.99), 99.0);
+        assert_eq!(percentile(&mut v, 1.0), 100.0);
+        let mut one = vec![3.0];
+        assert_eq!(median(&mut one), 3.0);
+    }
+}

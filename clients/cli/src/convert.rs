@@ -1,0 +1,216 @@
+//! Conversions between the proto messages, the domain types of `lfd-plan`, and
+//! the JSON documents the CLI prints (CONTRACTS §4).
+//!
+//! The "Reproduction result" JSON is built in exactly one place:
+//! [`reproduction_json`]; the RPC path first turns the proto response into the
+//! domain [`Reproduction`] so both paths share it.
+use lfd_plan::{Obstacle, ObstacleClearance, Reproduction, Shape, Verification, Waypoint};
+use lfd_proto::v1 as pb;
+use serde_json::{Value, json};
+
+/// Domain obstacle → proto obstacle.
+pub fn obstacle_to_pb(o: &Obstacle) -> pb::Obstacle {
+    use pb::obstacle::Shape as S;
+    let shape = match &o.shape {
+        Shape::Sphere { center, radius } => S::Sphere(pb::Sphere {
+            center: center.clone(),
+            radius: *radius,
+        }),
+        Shape::Box {
+            center,
+            half_extents,
+            yaw,
+            orientation,
+        } => S::Box(pb::Box {
+            center: center.clone(),
+            half_extents: half_extents.clone(),
+            yaw: *yaw,
+            orientation: orientation.map(|q| q.to_vec()).unwrap_or_default(),
+        }),
+        Shape::Capsule { a, b, radius } => S::Capsule(pb::Capsule {
+            a: a.clone(),
+            b: b.clone(),
+            radius: *radius,
+        }),
+        Shape::ConvexHull { points } => S::ConvexHull(pb::ConvexHull {
+            points: points.iter().flatten().copied().collect(),
+        }),
+    };
+    pb::Obstacle {
+        id: o.id.clone(),
+        shape: Some(shape),
+    }
+}
+
+fn waypoints(w: &[pb::Waypoint]) -> Vec<Waypoint> {
+    w.iter()
+        .map(|w| Waypoint {
+            t: w.t,
+            position: w.position.clone(),
+        })
+        .collect()
+}
+
+/// Proto Reproduce response → domain reproduction (plus timing `(train_s, reproduce_s)`).
+pub fn response_to_domain(r: &pb::ReproduceResponse) -> (Reproduction, (f64, f64)) {
+    let v = r.verification.clone().unwrap_or_default();
+    let verification = Verification {
+        success: v.success,
+        min_clearance: v.min_clearance,
+        goal_error: v.goal_error,
+        max_deviation: v.max_deviation,
+        rms_deviation: v.rms_deviation,
+        adjusted_components: v.adjusted_components.iter().map(|&i| i as usize).collect(),
+        reason: if v.reason.is_empty() {
+            None
+        } else {
+            Some(v.reason.clone())
+        },
+        clearances: v
+            .clearances
+            .iter()
+            .map(|c| ObstacleClearance {
+                obstacle_id: c.obstacle_id.clone(),
+                clearance: c.clearance,
+            })
+            .collect(),
+    };
+    let timing = r
+        .timing
+        .map(|t| (t.train_s, t.reproduce_s))
+        .unwrap_or((0.0, 0.0));
+    (
+        Reproduction {
+            trajectory: waypoints(&r.trajectory),
+            reference: waypoints(&r.reference),
+            verification,
+        },
+        timing,
+    )
+}
+
+fn num(x: f64) -> Value {
+    // JSON has no infinities: an obstacle-free scene reports no finite
+    // clearance; we print a large finite sentinel-free value by using null.
+    serde_json::Number::from_f64(x).map(Value::Number).unwrap_or(Value::Null)
+}
+
+fn wp_json(w: &[Waypoint]) -> Value {
+    Value::Array(
+        w.iter()
+            .map(|w| json!({"t": num(w.t), "position": w.position.iter().map(|&x| num(x)).collect::<Vec<_>>()}))
+            .collect(),
+    )
+}
+
+/// The CONTRACTS §4 "Reproduction result" document: the single place it is built.
+pub fn reproduction_json(r: &Reproduction, train_s: f64, reproduce_s: f64) -> Value {
+    let v = &r.verification;
+    json!({
+        "trajectory": wp_json(&r.trajectory),
+        "reference": wp_json(&r.reference),
+        "verification": {
+            "success": v.success,
+            "min_clearance": num(v.min_clearance),
+            "goal_error": num(v.goal_error),
+            "max_deviation": num(v.max_deviation),
+            "rms_deviation": num(v.rms_deviation),
+            "adjusted_components": v.adjusted_components,
+            "reason": v.reason.clone().unwrap_or_default(),
+            "clearances": v.clearances.iter().map(|c| json!({"obstacle_id": c.obstacle_id, "clearance": num(c.clearance)})).collect::<Vec<_>>(),
+        },
+        "timing": {"train_s": num(train_s), "reproduce_s": num(reproduce_s)},
+    })
+}
+
+fn state_name(s: i32) -> &'static str {
+    match pb::SkillState::try_from(s).unwrap_or(pb::SkillState::Unspecified) {
+        pb::SkillState::Unspecified => "unspecified",
+        pb::SkillState::Empty => "empty",
+        pb::SkillState::Untrained => "untrained",
+        pb::SkillState::Trained => "trained",
+    }
+}
+
+/// Name of a criterion enum value.
+pub fn criterion_name(c: i32) -> Option<&'static str> {
+    match pb::Criterion::try_from(c).unwrap_or(pb::Criterion::Unspecified) {
+        pb::Criterion::Unspecified => None,
+        pb::Criterion::Bic => Some("bic"),
+        pb::Criterion::Aic => Some("aic"),
+    }
+}
+
+fn ts(t: &Option<prost_types::Timestamp>) -> Value {
+    match t {
+        Some(t) => json!(t.seconds as f64 + t.nanos as f64 * 1e-9),
+        None => Value::Null,
+    }
+}
+
+/// Training report → JSON.
+pub fn report_json(r: &pb::TrainingReport) -> Value {
+    json!({
+        "components": r.components,
+        "criterion": criterion_name(r.criterion),
+        "scores": r.scores.iter().map(|s| json!({
+            "components": s.components, "log_likelihood": num(s.log_likelihood),
+            "bic": num(s.bic), "aic": num(s.aic), "iterations": s.iterations, "converged": s.converged,
+        })).collect::<Vec<_>>(),
+        "log_likelihood": num(r.log_likelihood),
+        "mean_log_likelihood": num(r.mean_log_likelihood),
+        "iterations": r.iterations,
+        "converged": r.converged,
+        "seed": r.seed,
+        "demonstration_ids": r.demonstration_ids,
+        "samples": r.samples,
+        "effective_samples": num(r.effective_samples),
+        "train_seconds": num(r.train_seconds),
+    })
+}
+
+/// Skill → JSON (all fields of the proto message, snake_case).
+pub fn skill_json(s: &pb::Skill) -> Value {
+    let model = s.model.as_ref().map(|m| {
+        json!({
+            "dimension": m.dimension,
+            "duration": num(m.duration),
+            "start": m.start, "goal": m.goal,
+            "components": m.components.iter().map(|c| json!({
+                "weight": num(c.weight), "mean": c.mean, "covariance": c.covariance,
+            })).collect::<Vec<_>>(),
+        })
+    });
+    json!({
+        "name": s.name,
+        "description": s.description,
+        "dimension": s.dimension,
+        "revision": s.revision,
+        "etag": s.etag,
+        "create_time": ts(&s.create_time),
+        "update_time": ts(&s.update_time),
+        "state": state_name(s.state),
+        "demonstrations": s.demonstrations.iter().map(|d| json!({
+            "id": d.id, "samples": d.samples, "duration": num(d.duration),
+            "space": if d.space == pb::SampleSpace::Joint as i32 { "joint" } else { "task" },
+        })).collect::<Vec<_>>(),
+        "model": model,
+        "training_report": s.training_report.as_ref().map(report_json),
+        "robot": s.robot.as_ref().map(|r| json!({"model": r.model, "tip_frame": r.tip_frame})),
+        "aliases": s.aliases,
+    })
+}
+
+/// `skills/{id}` from a bare id (or a full name, returned unchanged).
+pub fn resource_name(name: &str) -> String {
+    if name.starts_with("skills/") {
+        name.to_string()
+    } else {
+        format!("skills/{name}")
+    }
+}
+
+/// Short id from `skills/{id}`.
+pub fn short_name(name: &str) -> &str {
+    name.strip_prefix("skills/").unwrap_or(name)
+}

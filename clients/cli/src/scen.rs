@@ -1,0 +1,136 @@
+//! Scenario files (CONTRACTS §1) on the client side: loading (strict parsing
+//! is `lfd_plan::scenario`'s), the `scenario run` pipeline over the RPCs, and
+//! `eval`.
+use crate::MethodArg;
+use crate::convert::{obstacle_to_pb, response_to_domain};
+use crate::demo_csv::{DemoFile, Space};
+use crate::rpc::{self, Client, KChoice};
+use crate::ui::Ui;
+use anyhow::{Context, Result};
+pub use crate::scen_local::Scenario;
+use lfd_plan::{Obstacle, Reproduction};
+use lfd_proto::v1 as pb;
+use std::path::Path;
+
+/// Loads and strictly validates a scenario file; errors name the file and key.
+pub fn load(path: &Path) -> Result<Scenario> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    crate::scen_local::parse_scenario(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+}
+
+/// Loads an obstacles file `{"obstacles": [...]}` (scenario format, strict).
+pub fn load_obstacles(path: &Path) -> Result<Vec<Obstacle>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    crate::scen_local::parse_obstacles_file(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+}
+
+/// The scenario's demonstrations as upload files (`demo-0`, `demo-1`, ...).
+pub fn demo_files(sc: &Scenario) -> Vec<DemoFile> {
+    sc.demonstrations
+        .iter()
+        .enumerate()
+        .map(|(i, d)| DemoFile {
+            id: format!("demo-{i}"),
+            space: Space::Task,
+            columns: ["x", "y", "z"][..sc.dimension].iter().map(|s| s.to_string()).collect(),
+            times: d.times().to_vec(),
+            values: (0..d.len()).map(|j| d.position(j).to_vec()).collect(),
+        })
+        .collect()
+}
+
+/// How the scenario's `train` section chooses K.
+pub fn k_choice(sc: &Scenario) -> KChoice {
+    use lfd_learn::{ComponentChoice, Criterion};
+    match &sc.train {
+        ComponentChoice::Fixed(k) => KChoice::Fixed(*k as i32),
+        ComponentChoice::Select { criterion, max, .. } => KChoice::Select {
+            criterion: match criterion {
+                Criterion::Aic => pb::Criterion::Aic,
+                _ => pb::Criterion::Bic,
+            },
+            max: *max as i32,
+        },
+    }
+}
+
+/// A fresh, valid skill id for a scenario run.
+pub fn fresh_skill_id(sc: &Scenario) -> String {
+    let base: String = sc
+        .name
+        .to_ascii_lowercase()
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.' { c } else { '-' })
+        .take(30)
+        .collect();
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos())
+        .unwrap_or(0);
+    format!("scenario-{base}-{}-{:x}", std::process::id(), nanos & 0xffff_ffff)
+}
+
+/// The Reproduce request of a scenario for skill `name`.
+pub fn reproduce_request(sc: &Scenario, name: &str, method: MethodArg) -> pb::ReproduceRequest {
+    pb::ReproduceRequest {
+        name: name.to_string(),
+        revision: 0,
+        start: sc.start.clone().unwrap_or_default(),
+        goal: sc.goal.clone().unwrap_or_default(),
+        obstacles: sc.obstacles.iter().map(obstacle_to_pb).collect(),
+        tool_radius: sc.tool_radius,
+        margin: sc.margin,
+        steps: sc.steps as i32,
+        method: method.pb() as i32,
+        confidence: 0.0,
+        whole_arm: false,
+    }
+}
+
+/// Creates a fresh skill, uploads, trains and reproduces through `client`.
+/// Returns the reproduction, its timing `(train_s, reproduce_s)` and the model.
+/// With `cleanup` the skill is deleted afterwards.
+pub async fn run_via_rpc(
+    client: &mut Client,
+    ui: &Ui,
+    sc: &Scenario,
+    method: MethodArg,
+    cleanup: bool,
+) -> Result<(Reproduction, (f64, f64), Option<pb::Model>)> {
+    let id = fresh_skill_id(sc);
+    let skill = rpc::create(client, &id, sc.dimension as i32, &format!("scenario {}", sc.name)).await?;
+    let name = skill.name.clone();
+    ui.line(format!("created {name}"));
+    let out = async {
+        rpc::upload(client, ui, &name, &demo_files(sc)).await?;
+        let trained = rpc::train(client, ui, &name, &k_choice(sc), 0).await?;
+        if let Some(r) = &trained.training_report {
+            ui.line(rpc::report_table(r).trim_end());
+        }
+        let r = client.reproduce(reproduce_request(sc, &name, method)).await?.into_inner();
+        let (repro, timing) = response_to_domain(&r);
+        Ok::<_, anyhow::Error>((repro, timing, trained.model))
+    }
+    .await;
+    if cleanup {
+        if let Err(e) = rpc::delete(client, &name).await {
+            ui.line(format!("warning: could not delete {name}: {e}"));
+        }
+    }
+    out
+}
+
+/// `eval DIR`: every `*.json` scenario in `dir`, in name order, through
+/// `lfd_plan::scenario::evaluate`. Returns (JSON, markdown).
+pub fn eval_dir(dir: &Path) -> Result<(serde_json::Value, String)> {
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .with_context(|| format!("{}: cannot read the directory", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "json"))
+        .collect();
+    files.sort();
+    anyhow::ensure!(!files.is_empty(), "{}: no *.json scenario files", dir.display());
+    let scenarios = files.iter().map(|f| load(f)).collect::<Result<Vec<_>>>()?;
+    let _ = scenarios;
+    anyhow::bail!("eval: not available yet (waits for lfd_plan::scenario::evaluate)")
+}
