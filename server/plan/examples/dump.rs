@@ -7,7 +7,12 @@ fn main() {
     let path = std::env::args().nth(1).expect("usage: dump FILE.json");
     let text = std::fs::read_to_string(&path).expect("read");
     let s = Scenario::parse(&path, &text).unwrap_or_else(|e| panic!("{e}"));
-    let model = lfd_learn::train(&s.demonstrations().expect("demos"), &s.train_config(), &mut |_| {}).expect("train");
+    let model = lfd_learn::train(
+        &s.demonstrations().expect("demos"),
+        &s.train_config(),
+        &mut |_| {},
+    )
+    .expect("train");
     let mut out = serde_json::Map::new();
     for m in [Method::Adaptive, Method::ClassicApf, Method::PaperEq27] {
         let (r, t) = reproduce_timed(&model, &s, m).expect("reproduce");

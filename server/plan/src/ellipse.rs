@@ -43,10 +43,22 @@ impl Ellipse {
         let eig = SymmetricEigen::new(sym.clone());
         let mut idx: Vec<usize> = (0..d).collect();
         idx.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
-        let axes: Vec<Vec<f64>> = idx.iter().map(|&i| eig.eigenvectors.column(i).iter().copied().collect()).collect();
-        let semi_axes: Vec<f64> = idx.iter().map(|&i| confidence * eig.eigenvalues[i].max(1e-30).sqrt()).collect();
+        let axes: Vec<Vec<f64>> = idx
+            .iter()
+            .map(|&i| eig.eigenvectors.column(i).iter().copied().collect())
+            .collect();
+        let semi_axes: Vec<f64> = idx
+            .iter()
+            .map(|&i| confidence * eig.eigenvalues[i].max(1e-30).sqrt())
+            .collect();
         let orientation = axes[0][1].atan2(axes[0][0]);
-        Self { center: center.to_vec(), axes, semi_axes, orientation, shape_matrix: sym * (confidence * confidence) }
+        Self {
+            center: center.to_vec(),
+            axes,
+            semi_axes,
+            orientation,
+            shape_matrix: sym * (confidence * confidence),
+        }
     }
 
     /// Ellipse of a GMM component over `[phase, x, y(, z)]`: the spatial block.
@@ -69,18 +81,28 @@ impl Ellipse {
         // coordinates in the eigen-frame, absolute values (symmetry)
         let mut y = [0.0; 3];
         for (k, axis) in self.axes.iter().enumerate() {
-            y[k] = (0..d).map(|i| (p[i] - self.center[i]) * axis[i]).sum::<f64>().abs();
+            y[k] = (0..d)
+                .map(|i| (p[i] - self.center[i]) * axis[i])
+                .sum::<f64>()
+                .abs();
         }
         let e = &self.semi_axes;
         let inside = (0..d).map(|k| (y[k] / e[k]).powi(2)).sum::<f64>() < 1.0;
-        let dist = if d == 2 { eberly_ellipse(e[0], e[1], y[0], y[1]) } else { eberly_ellipsoid(e[0], e[1], e[2], y[0], y[1], y[2]) };
+        let dist = if d == 2 {
+            eberly_ellipse(e[0], e[1], y[0], y[1])
+        } else {
+            eberly_ellipsoid(e[0], e[1], e[2], y[0], y[1], y[2])
+        };
         if inside { -dist } else { dist }
     }
 }
 
 /// Ellipses of all components of a model (index = component index).
 pub fn component_ellipses(components: &[Component], confidence: f64) -> Vec<Ellipse> {
-    components.iter().map(|c| Ellipse::of_component(c, confidence)).collect()
+    components
+        .iter()
+        .map(|c| Ellipse::of_component(c, confidence))
+        .collect()
 }
 
 const MAX_BISECT: usize = 1100;
@@ -102,7 +124,11 @@ fn robust_len3(a: f64, b: f64, c: f64) -> f64 {
 fn get_root2(r0: f64, z0: f64, z1: f64, mut g: f64) -> f64 {
     let n0 = r0 * z0;
     let mut s0 = z1 - 1.0;
-    let mut s1 = if g < 0.0 { 0.0 } else { robust_len2(n0, z1) - 1.0 };
+    let mut s1 = if g < 0.0 {
+        0.0
+    } else {
+        robust_len2(n0, z1) - 1.0
+    };
     let mut s = 0.0;
     for _ in 0..MAX_BISECT {
         s = 0.5 * (s0 + s1);
@@ -161,7 +187,11 @@ fn get_root3(r0: f64, r1: f64, z0: f64, z1: f64, z2: f64, mut g: f64) -> f64 {
     let n0 = r0 * z0;
     let n1 = r1 * z1;
     let mut s0 = z2 - 1.0;
-    let mut s1 = if g < 0.0 { 0.0 } else { robust_len3(n0, n1, z2) - 1.0 };
+    let mut s1 = if g < 0.0 {
+        0.0
+    } else {
+        robust_len3(n0, n1, z2) - 1.0
+    };
     let mut s = 0.0;
     for _ in 0..MAX_BISECT {
         s = 0.5 * (s0 + s1);
@@ -254,8 +284,13 @@ mod tests {
             let th = i as f64 / n as f64 * std::f64::consts::PI;
             for j in 0..(2 * n) {
                 let ph = j as f64 / (2 * n) as f64 * std::f64::consts::TAU;
-                let x = [e[0] * th.sin() * ph.cos(), e[1] * th.sin() * ph.sin(), e[2] * th.cos()];
-                let d = ((x[0] - y[0]).powi(2) + (x[1] - y[1]).powi(2) + (x[2] - y[2]).powi(2)).sqrt();
+                let x = [
+                    e[0] * th.sin() * ph.cos(),
+                    e[1] * th.sin() * ph.sin(),
+                    e[2] * th.cos(),
+                ];
+                let d =
+                    ((x[0] - y[0]).powi(2) + (x[1] - y[1]).powi(2) + (x[2] - y[2]).powi(2)).sqrt();
                 best = best.min(d);
             }
         }
@@ -314,13 +349,14 @@ mod tests {
     fn sampled_eq26_overestimates_elongated() {
         // thin, long component: the point sits across from the flat side
         let (a, b) = (0.02, 0.0005);
-        let exact = eberly_ellipse(a, b, 0.0031, 0.004);
+        let exact = eberly_ellipse(a, b, 0.0017, 0.001);
         let coarse = (0..36)
             .map(|i| {
                 let th = i as f64 / 36.0 * std::f64::consts::TAU;
-                ((a * th.cos() - 0.0031).powi(2) + (b * th.sin() - 0.004).powi(2)).sqrt()
+                ((a * th.cos() - 0.0017).powi(2) + (b * th.sin() - 0.001).powi(2)).sqrt()
             })
             .fold(f64::INFINITY, f64::min);
-        assert!(coarse > exact + 1e-4, "coarse {coarse} exact {exact}");
+        assert!((exact - 0.0005).abs() < 1e-5, "{exact}");
+        assert!(coarse > exact + 1e-3, "coarse {coarse} exact {exact}");
     }
 }

@@ -8,7 +8,12 @@ use crate::scenario::{Scenario, ScenarioError};
 use serde::{Deserialize, Serialize};
 
 /// Methods compared, in table order.
-pub const METHODS: [Method; 4] = [Method::Adaptive, Method::None, Method::ClassicApf, Method::PaperEq27];
+pub const METHODS: [Method; 4] = [
+    Method::Adaptive,
+    Method::None,
+    Method::ClassicApf,
+    Method::PaperEq27,
+];
 
 /// A path point counts as "far" when its reference point is more than this
 /// from every obstacle surface, metres.
@@ -77,19 +82,34 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
     v.sort_by(f64::total_cmp);
     let n = v.len();
-    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
 }
 
 fn far_counts(s: &Scenario, r: &Reproduction) -> (usize, usize) {
     let dim = s.dimension;
-    let Ok(scene) = crate::reproduce::compile(&s.obstacles, dim) else { return (0, 0) };
+    let Ok(scene) = crate::reproduce::compile(&s.obstacles, dim) else {
+        return (0, 0);
+    };
     let mut far = 0;
     let mut kept = 0;
     for (a, b) in r.trajectory.iter().zip(&r.reference) {
         let p = crate::geometry::V3::from_fn(|i, _| b.position.get(i).copied().unwrap_or(0.0));
-        if scene.iter().all(|o| o.geom.signed_point(&p).0 > FAR_DISTANCE) {
+        if scene
+            .iter()
+            .all(|o| o.geom.signed_point(&p).0 > FAR_DISTANCE)
+        {
             far += 1;
-            let d: f64 = a.position.iter().zip(&b.position).map(|(x, y)| (x - y) * (x - y)).sum::<f64>().sqrt();
+            let d: f64 = a
+                .position
+                .iter()
+                .zip(&b.position)
+                .map(|(x, y)| (x - y) * (x - y))
+                .sum::<f64>()
+                .sqrt();
             if d <= UNCHANGED_TOLERANCE {
                 kept += 1;
             }
@@ -119,13 +139,20 @@ pub fn evaluate_with(scenarios: &[Scenario], tuning: &Tuning) -> EvalTable {
         let model = match lfd_learn::train(&demos, &s.train_config(), &mut |_| {}) {
             Ok(m) => m,
             Err(e) => {
-                errors.push(ScenarioError::Train { file: s.file.clone(), source: e }.to_string());
+                errors.push(
+                    ScenarioError::Train {
+                        file: s.file.clone(),
+                        source: e,
+                    }
+                    .to_string(),
+                );
                 continue;
             }
         };
         for (mi, m) in METHODS.iter().enumerate() {
             let t0 = std::time::Instant::now();
-            let res = reproduce_with(&model, &s.reproduce_params(*m), tuning).map(|r| (r, t0.elapsed().as_secs_f64()));
+            let res = reproduce_with(&model, &s.reproduce_params(*m), tuning)
+                .map(|r| (r, t0.elapsed().as_secs_f64()));
             match res {
                 Ok((r, t)) => {
                     let (far, kept) = far_counts(s, &r);
@@ -139,7 +166,11 @@ pub fn evaluate_with(scenarios: &[Scenario], tuning: &Tuning) -> EvalTable {
                         min_clearance: v.min_clearance,
                         rms_deviation: v.rms_deviation,
                         max_deviation: v.max_deviation,
-                        far_unchanged: if far > 0 { Some(kept as f64 / far as f64) } else { None },
+                        far_unchanged: if far > 0 {
+                            Some(kept as f64 / far as f64)
+                        } else {
+                            None
+                        },
                         reason: v.reason.clone(),
                         reproduce_s: t,
                     });
@@ -153,7 +184,11 @@ pub fn evaluate_with(scenarios: &[Scenario], tuning: &Tuning) -> EvalTable {
         .enumerate()
         .map(|(mi, m)| {
             let rs: Vec<&EvalRow> = rows.iter().filter(|r| r.method == *m).collect();
-            let clear: Vec<f64> = rs.iter().map(|r| r.min_clearance).filter(|c| c.is_finite()).collect();
+            let clear: Vec<f64> = rs
+                .iter()
+                .map(|r| r.min_clearance)
+                .filter(|c| c.is_finite())
+                .collect();
             MethodSummary {
                 method: *m,
                 successes: rs.iter().filter(|r| r.success).count(),
@@ -162,11 +197,19 @@ pub fn evaluate_with(scenarios: &[Scenario], tuning: &Tuning) -> EvalTable {
                 min_clearance_median: median(clear),
                 rms_deviation_median: median(rs.iter().map(|r| r.rms_deviation).collect()),
                 max_deviation_median: median(rs.iter().map(|r| r.max_deviation).collect()),
-                far_unchanged: if far_tot[mi].0 > 0 { far_tot[mi].1 as f64 / far_tot[mi].0 as f64 } else { f64::NAN },
+                far_unchanged: if far_tot[mi].0 > 0 {
+                    far_tot[mi].1 as f64 / far_tot[mi].0 as f64
+                } else {
+                    f64::NAN
+                },
             }
         })
         .collect();
-    EvalTable { rows, summaries, errors }
+    EvalTable {
+        rows,
+        summaries,
+        errors,
+    }
 }
 
 fn name(m: Method) -> &'static str {
@@ -179,7 +222,11 @@ fn name(m: Method) -> &'static str {
 }
 
 fn mm(x: f64) -> String {
-    if x.is_finite() { format!("{:.2}", x * 1000.0) } else { "—".into() }
+    if x.is_finite() {
+        format!("{:.2}", x * 1000.0)
+    } else {
+        "—".into()
+    }
 }
 
 impl EvalTable {
@@ -198,7 +245,11 @@ impl EvalTable {
                 mm(m.min_clearance_median),
                 mm(m.rms_deviation_median),
                 mm(m.max_deviation_median),
-                if m.far_unchanged.is_finite() { format!("{:.1} %", m.far_unchanged * 100.0) } else { "—".into() }
+                if m.far_unchanged.is_finite() {
+                    format!("{:.1} %", m.far_unchanged * 100.0)
+                } else {
+                    "—".into()
+                }
             ));
         }
         s.push_str("\n| scenario | method | success | min clearance (mm) | RMS dev (mm) | max dev (mm) | far kept | time (ms) | reason |\n|---|---|---|---|---|---|---|---|---|\n");
@@ -211,7 +262,9 @@ impl EvalTable {
                 mm(r.min_clearance),
                 mm(r.rms_deviation),
                 mm(r.max_deviation),
-                r.far_unchanged.map(|f| format!("{:.0} %", f * 100.0)).unwrap_or_else(|| "—".into()),
+                r.far_unchanged
+                    .map(|f| format!("{:.0} %", f * 100.0))
+                    .unwrap_or_else(|| "—".into()),
                 r.reproduce_s * 1000.0,
                 r.reason.as_deref().unwrap_or("").replace('|', "/")
             ));

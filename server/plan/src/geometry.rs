@@ -20,7 +20,7 @@ pub(crate) const FAR: f64 = 1.0e3;
 
 macro_rules! dim_geometry {
     () => {
-        use super::{Ellipse, V3, FAR};
+        use super::{Ellipse, FAR, V3};
         use crate::{Obstacle, Shape};
         use parry::math::{Isometry, Point, Real, Vector};
         use parry::query::PointQuery;
@@ -76,17 +76,31 @@ macro_rules! dim_geometry {
         impl Compiled {
             pub(crate) fn new(o: &Obstacle) -> Option<Self> {
                 let (iso, local) = match &o.shape {
-                    Shape::Sphere { center, radius } => (translation(center), Local::Ball(Ball::new(*radius))),
-                    Shape::Box { center, half_extents, yaw, orientation } => {
-                        (pose(center, *yaw, *orientation), Local::Cuboid(Cuboid::new(Vector::from_fn(|i, _| half_extents[i]))))
+                    Shape::Sphere { center, radius } => {
+                        (translation(center), Local::Ball(Ball::new(*radius)))
                     }
+                    Shape::Box {
+                        center,
+                        half_extents,
+                        yaw,
+                        orientation,
+                    } => (
+                        pose(center, *yaw, *orientation),
+                        Local::Cuboid(Cuboid::new(Vector::from_fn(|i, _| half_extents[i]))),
+                    ),
                     Shape::Capsule { a, b, radius } => {
                         let a3 = V3::from_fn(|i, _| if i < D { a[i] } else { 0.0 });
                         let b3 = V3::from_fn(|i, _| if i < D { b[i] } else { 0.0 });
-                        (Isometry::identity(), Local::Capsule(Capsule::new(pt(&a3), pt(&b3), *radius)))
+                        (
+                            Isometry::identity(),
+                            Local::Capsule(Capsule::new(pt(&a3), pt(&b3), *radius)),
+                        )
                     }
                     Shape::ConvexHull { points } => {
-                        let pts: Vec<Point<Real>> = points.iter().map(|p| Point::from(Vector::from_fn(|i, _| p[i]))).collect();
+                        let pts: Vec<Point<Real>> = points
+                            .iter()
+                            .map(|p| Point::from(Vector::from_fn(|i, _| p[i])))
+                            .collect();
                         (Isometry::identity(), Local::Hull(make_hull(&pts)?))
                     }
                 };
@@ -169,7 +183,10 @@ macro_rules! dim_geometry {
                     Local::Ball(b) => b.radius,
                     Local::Cuboid(c) => c.half_extents.norm(),
                     Local::Capsule(c) => c.half_height() + c.radius,
-                    Local::Hull(h) => hull_points(h).iter().map(|p| (p.coords - hull_center(h)).norm()).fold(0.0, f64::max),
+                    Local::Hull(h) => hull_points(h)
+                        .iter()
+                        .map(|p| (p.coords - hull_center(h)).norm())
+                        .fold(0.0, f64::max),
                 }
             }
 
@@ -241,7 +258,9 @@ pub(crate) mod d3 {
     fn pose(center: &[f64], _yaw: f64, q: Option<[f64; 4]>) -> parry::math::Isometry<f64> {
         let t = parry::math::Vector::new(center[0], center[1], center[2]);
         let rot = match q {
-            Some([x, y, z, w]) => nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z)),
+            Some([x, y, z, w]) => {
+                nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z))
+            }
             None => nalgebra::UnitQuaternion::identity(),
         };
         parry::math::Isometry::from_parts(nalgebra::Translation3::from(t), rot)
@@ -265,7 +284,11 @@ pub(crate) enum Geometry {
 impl Geometry {
     /// Compiles a validated obstacle for dimension `dim` (None if the hull is degenerate).
     pub(crate) fn new(o: &Obstacle, dim: usize) -> Option<Self> {
-        if dim == 2 { d2::Compiled::new(o).map(Geometry::D2) } else { d3::Compiled::new(o).map(Geometry::D3) }
+        if dim == 2 {
+            d2::Compiled::new(o).map(Geometry::D2)
+        } else {
+            d3::Compiled::new(o).map(Geometry::D3)
+        }
     }
 
     /// Signed distance from a point to the surface, and the outward direction.
@@ -317,6 +340,10 @@ impl Geometry {
 pub(crate) fn point_segment_distance(p: &V3, a: &V3, b: &V3) -> f64 {
     let ab = b - a;
     let l2 = ab.norm_squared();
-    let t = if l2 > 0.0 { ((p - a).dot(&ab) / l2).clamp(0.0, 1.0) } else { 0.0 };
+    let t = if l2 > 0.0 {
+        ((p - a).dot(&ab) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     (a + ab * t - p).norm()
 }

@@ -17,4 +17,6 @@ pub mod scenario;
 
 pub use error::PlanError;
 pub use obstacle::{Obstacle, Shape};
-pub use reproduce::{reproduce, Method, ObstacleClearance, ReproduceParams, Reproduction, Verification, Waypoint};
+pub use reproduce::{
+    Method, ObstacleClearance, ReproduceParams, Reproduction, Verification, Waypoint, reproduce,
+};

@@ -53,10 +53,16 @@ impl Obstacle {
     /// sizes, a unit-normalisable quaternion, a non-degenerate hull. Errors
     /// name the obstacle id and the field.
     pub fn validate(&self, dim: usize) -> Result<(), PlanError> {
-        let err = |field: &str, problem: String| PlanError::InvalidObstacle { id: self.id.clone(), problem: format!("{field}: {problem}") };
+        let err = |field: &str, problem: String| PlanError::InvalidObstacle {
+            id: self.id.clone(),
+            problem: format!("{field}: {problem}"),
+        };
         let vec = |field: &str, v: &[f64]| -> Result<(), PlanError> {
             if v.len() != dim {
-                return Err(err(field, format!("expected {dim} numbers, got {}", v.len())));
+                return Err(err(
+                    field,
+                    format!("expected {dim} numbers, got {}", v.len()),
+                ));
             }
             if let Some(i) = v.iter().position(|x| !x.is_finite()) {
                 return Err(err(field, format!("element {i} is not a finite number")));
@@ -77,7 +83,12 @@ impl Obstacle {
                 vec("center", center)?;
                 positive("radius", *radius)?;
             }
-            Shape::Box { center, half_extents, yaw, orientation } => {
+            Shape::Box {
+                center,
+                half_extents,
+                yaw,
+                orientation,
+            } => {
                 vec("center", center)?;
                 vec("half_extents", half_extents)?;
                 for (i, h) in half_extents.iter().enumerate() {
@@ -89,7 +100,10 @@ impl Obstacle {
                 if let Some(q) = orientation {
                     let n = q.iter().map(|x| x * x).sum::<f64>().sqrt();
                     if !q.iter().all(|x| x.is_finite()) || n < 1e-9 {
-                        return Err(err("orientation", "expected a non-zero quaternion [x, y, z, w] of finite numbers".into()));
+                        return Err(err(
+                            "orientation",
+                            "expected a non-zero quaternion [x, y, z, w] of finite numbers".into(),
+                        ));
                     }
                 }
             }
@@ -100,7 +114,14 @@ impl Obstacle {
             }
             Shape::ConvexHull { points } => {
                 if points.len() < dim + 1 {
-                    return Err(err("points", format!("a convex hull in {dim}-D needs at least {} points, got {}", dim + 1, points.len())));
+                    return Err(err(
+                        "points",
+                        format!(
+                            "a convex hull in {dim}-D needs at least {} points, got {}",
+                            dim + 1,
+                            points.len()
+                        ),
+                    ));
                 }
                 for (i, p) in points.iter().enumerate() {
                     vec(&format!("points[{i}]"), p)?;
@@ -120,14 +141,48 @@ mod tests {
 
     #[test]
     fn validation_names_id_and_field() {
-        let o = Obstacle { id: "o7".into(), shape: Shape::Box { center: vec![0.0, 0.0], half_extents: vec![0.1, 0.1, 0.1], yaw: 0.0, orientation: None } };
+        let o = Obstacle {
+            id: "o7".into(),
+            shape: Shape::Box {
+                center: vec![0.0, 0.0],
+                half_extents: vec![0.1, 0.1, 0.1],
+                yaw: 0.0,
+                orientation: None,
+            },
+        };
         let e = o.validate(2).unwrap_err().to_string();
-        assert!(e.contains("o7") && e.contains("half_extents") && e.contains("expected 2 numbers, got 3"), "{e}");
-        let o = Obstacle { id: "c".into(), shape: Shape::Sphere { center: vec![0.0, 0.0, 0.0], radius: -1.0 } };
+        assert!(
+            e.contains("o7")
+                && e.contains("half_extents")
+                && e.contains("expected 2 numbers, got 3"),
+            "{e}"
+        );
+        let o = Obstacle {
+            id: "c".into(),
+            shape: Shape::Sphere {
+                center: vec![0.0, 0.0, 0.0],
+                radius: -1.0,
+            },
+        };
         assert!(o.validate(3).unwrap_err().to_string().contains("radius"));
-        let o = Obstacle { id: "h".into(), shape: Shape::ConvexHull { points: vec![vec![0.0, 0.0], vec![1.0, 1.0], vec![2.0, 2.0]] } };
-        assert!(o.validate(2).unwrap_err().to_string().contains("degenerate"));
-        let o = Obstacle { id: "h".into(), shape: Shape::ConvexHull { points: vec![vec![0.0, 0.0], vec![1.0, 0.0], vec![0.0, 1.0]] } };
+        let o = Obstacle {
+            id: "h".into(),
+            shape: Shape::ConvexHull {
+                points: vec![vec![0.0, 0.0], vec![1.0, 1.0], vec![2.0, 2.0]],
+            },
+        };
+        assert!(
+            o.validate(2)
+                .unwrap_err()
+                .to_string()
+                .contains("degenerate")
+        );
+        let o = Obstacle {
+            id: "h".into(),
+            shape: Shape::ConvexHull {
+                points: vec![vec![0.0, 0.0], vec![1.0, 0.0], vec![0.0, 1.0]],
+            },
+        };
         assert!(o.validate(2).is_ok());
     }
 }

@@ -90,7 +90,16 @@ pub struct ReproduceParams {
 
 impl Default for ReproduceParams {
     fn default() -> Self {
-        Self { start: None, goal: None, obstacles: vec![], tool_radius: 0.004, margin: 0.001, steps: 200, method: Method::Adaptive, confidence: 2.0 }
+        Self {
+            start: None,
+            goal: None,
+            obstacles: vec![],
+            tool_radius: 0.004,
+            margin: 0.001,
+            steps: 200,
+            method: Method::Adaptive,
+            confidence: 2.0,
+        }
     }
 }
 
@@ -147,7 +156,6 @@ pub struct Reproduction {
     /// Verification.
     pub verification: Verification,
 }
-
 
 /// Constants of the planner. The defaults are fixed by reasoning about the
 /// geometry (millimetre-scale tools and margins), not fitted to scenarios.
@@ -224,7 +232,10 @@ impl Default for Tuning {
 
 /// Plans a verified reproduction of `model` among `params.obstacles`
 /// with the default [`Tuning`].
-pub fn reproduce(model: &TrainedModel, params: &ReproduceParams) -> Result<Reproduction, PlanError> {
+pub fn reproduce(
+    model: &TrainedModel,
+    params: &ReproduceParams,
+) -> Result<Reproduction, PlanError> {
     reproduce_with(model, params, &Tuning::default())
 }
 
@@ -234,10 +245,19 @@ pub const MAX_STEPS: usize = 100_000;
 fn check_point(name: &'static str, v: &Option<Vec<f64>>, dim: usize) -> Result<(), PlanError> {
     if let Some(v) = v {
         if v.len() != dim {
-            return Err(PlanError::InvalidParameter { name, problem: format!("expected {dim} numbers (the skill is {dim}-D), got {}", v.len()) });
+            return Err(PlanError::InvalidParameter {
+                name,
+                problem: format!(
+                    "expected {dim} numbers (the skill is {dim}-D), got {}",
+                    v.len()
+                ),
+            });
         }
         if v.iter().any(|x| !x.is_finite()) {
-            return Err(PlanError::InvalidParameter { name, problem: "all coordinates must be finite numbers".into() });
+            return Err(PlanError::InvalidParameter {
+                name,
+                problem: "all coordinates must be finite numbers".into(),
+            });
         }
     }
     Ok(())
@@ -247,19 +267,45 @@ fn check_point(name: &'static str, v: &Option<Vec<f64>>, dim: usize) -> Result<(
 pub fn validate_params(model: &TrainedModel, params: &ReproduceParams) -> Result<(), PlanError> {
     let dim = model.dim;
     if dim != 2 && dim != 3 || model.gmm.dim() != dim + 1 {
-        return Err(PlanError::InvalidParameter { name: "model", problem: format!("the model must be a GMM over [phase, {dim} coordinates] with dim 2 or 3") });
+        return Err(PlanError::InvalidParameter {
+            name: "model",
+            problem: format!(
+                "the model must be a GMM over [phase, {dim} coordinates] with dim 2 or 3"
+            ),
+        });
     }
     if params.steps < 2 || params.steps > MAX_STEPS {
-        return Err(PlanError::InvalidParameter { name: "steps", problem: format!("must be between 2 and {MAX_STEPS}, got {}", params.steps) });
+        return Err(PlanError::InvalidParameter {
+            name: "steps",
+            problem: format!("must be between 2 and {MAX_STEPS}, got {}", params.steps),
+        });
     }
     if !(params.tool_radius.is_finite() && params.tool_radius >= 0.0) {
-        return Err(PlanError::InvalidParameter { name: "tool_radius", problem: format!("must be a finite number ≥ 0 (metres), got {}", params.tool_radius) });
+        return Err(PlanError::InvalidParameter {
+            name: "tool_radius",
+            problem: format!(
+                "must be a finite number ≥ 0 (metres), got {}",
+                params.tool_radius
+            ),
+        });
     }
     if !(params.margin.is_finite() && params.margin >= 0.0) {
-        return Err(PlanError::InvalidParameter { name: "margin", problem: format!("must be a finite number ≥ 0 (metres), got {}", params.margin) });
+        return Err(PlanError::InvalidParameter {
+            name: "margin",
+            problem: format!(
+                "must be a finite number ≥ 0 (metres), got {}",
+                params.margin
+            ),
+        });
     }
     if !(params.confidence.is_finite() && params.confidence > 0.0) {
-        return Err(PlanError::InvalidParameter { name: "confidence", problem: format!("must be a finite number > 0 (standard deviations), got {}", params.confidence) });
+        return Err(PlanError::InvalidParameter {
+            name: "confidence",
+            problem: format!(
+                "must be a finite number > 0 (standard deviations), got {}",
+                params.confidence
+            ),
+        });
     }
     check_point("start", &params.start, dim)?;
     check_point("goal", &params.goal, dim)?;
@@ -298,13 +344,24 @@ impl SceneObstacle<'_> {
     }
 }
 
-pub(crate) fn compile<'a>(obstacles: &'a [Obstacle], dim: usize) -> Result<Vec<SceneObstacle<'a>>, PlanError> {
+pub(crate) fn compile<'a>(
+    obstacles: &'a [Obstacle],
+    dim: usize,
+) -> Result<Vec<SceneObstacle<'a>>, PlanError> {
     obstacles
         .iter()
         .map(|o| {
-            let geom = Geometry::new(o, dim).ok_or_else(|| PlanError::InvalidObstacle { id: o.id.clone(), problem: "points: degenerate convex hull".into() })?;
+            let geom = Geometry::new(o, dim).ok_or_else(|| PlanError::InvalidObstacle {
+                id: o.id.clone(),
+                problem: "points: degenerate convex hull".into(),
+            })?;
             let (center, radius) = geom.bounding_ball();
-            Ok(SceneObstacle { obstacle: o, geom, center, radius })
+            Ok(SceneObstacle {
+                obstacle: o,
+                geom,
+                center,
+                radius,
+            })
         })
         .collect()
 }
@@ -317,13 +374,20 @@ fn phase_responsibilities(gmm: &Gmm, phases: &[f64]) -> Vec<Vec<f64>> {
         .iter()
         .map(|c| {
             let var = c.covariance[(0, 0)].max(1e-300);
-            (c.weight.max(1e-300).ln() - 0.5 * (std::f64::consts::TAU * var).ln(), c.mean[0], var)
+            (
+                c.weight.max(1e-300).ln() - 0.5 * (std::f64::consts::TAU * var).ln(),
+                c.mean[0],
+                var,
+            )
         })
         .collect();
     phases
         .iter()
         .map(|&s| {
-            let l: Vec<f64> = pre.iter().map(|&(lw, m, v)| lw - 0.5 * (s - m) * (s - m) / v).collect();
+            let l: Vec<f64> = pre
+                .iter()
+                .map(|&(lw, m, v)| lw - 0.5 * (s - m) * (s - m) / v)
+                .collect();
             let mx = l.iter().copied().fold(f64::NEG_INFINITY, f64::max);
             let e: Vec<f64> = l.iter().map(|x| (x - mx).exp()).collect();
             let z: f64 = e.iter().sum();
@@ -333,21 +397,35 @@ fn phase_responsibilities(gmm: &Gmm, phases: &[f64]) -> Vec<Vec<f64>> {
 }
 
 /// GMR mean at the phases, with start/goal offsets absorbed near the ends.
-fn reference_path(gmm: &Gmm, phases: &[f64], start: &V3, goal: &V3, end_blend: f64) -> (Vec<V3>, Vec<V3>) {
+fn reference_path(
+    gmm: &Gmm,
+    phases: &[f64],
+    start: &V3,
+    goal: &V3,
+    end_blend: f64,
+) -> (Vec<V3>, Vec<V3>) {
     let cond = gmm.regress_phase(phases);
     let raw: Vec<V3> = cond.iter().map(|c| v3(c.mean.as_slice())).collect();
     let n = raw.len();
     let ds = start - raw[0];
     let dg = goal - raw[n - 1];
     let eb = end_blend.max(1e-9);
-    let mut r: Vec<V3> = phases.iter().zip(&raw).map(|(&s, x)| x + ds * (1.0 - smooth(s / eb)) + dg * smooth((s - (1.0 - eb)) / eb)).collect();
+    let mut r: Vec<V3> = phases
+        .iter()
+        .zip(&raw)
+        .map(|(&s, x)| x + ds * (1.0 - smooth(s / eb)) + dg * smooth((s - (1.0 - eb)) / eb))
+        .collect();
     r[0] = *start;
     r[n - 1] = *goal;
     (r, raw)
 }
 
 /// Plans with explicit [`Tuning`].
-pub fn reproduce_with(model: &TrainedModel, params: &ReproduceParams, tuning: &Tuning) -> Result<Reproduction, PlanError> {
+pub fn reproduce_with(
+    model: &TrainedModel,
+    params: &ReproduceParams,
+    tuning: &Tuning,
+) -> Result<Reproduction, PlanError> {
     validate_params(model, params)?;
     let dim = model.dim;
     let n = params.steps;
@@ -356,7 +434,13 @@ pub fn reproduce_with(model: &TrainedModel, params: &ReproduceParams, tuning: &T
     let start = v3(params.start.as_deref().unwrap_or(&model.start));
     let goal = v3(params.goal.as_deref().unwrap_or(&model.goal));
     let (reference, _) = reference_path(&model.gmm, &phases, &start, &goal, tuning.end_blend);
-    let ctx = Ctx { scene: &scene, r: params.tool_radius, margin: params.margin, tuning, dim };
+    let ctx = Ctx {
+        scene: &scene,
+        r: params.tool_radius,
+        margin: params.margin,
+        tuning,
+        dim,
+    };
 
     let (traj, adjusted, goal_error) = match params.method {
         Method::None => (reference.clone(), vec![], 0.0),
@@ -404,14 +488,30 @@ pub fn reproduce_with(model: &TrainedModel, params: &ReproduceParams, tuning: &T
         }
     };
     let verification = verify(&ctx, &traj, &reference, &start, &goal, goal_error, adjusted);
-    let wp = |p: &Vec<V3>| -> Vec<Waypoint> { p.iter().zip(&phases).map(|(x, &s)| Waypoint { t: s * model.duration, position: x.as_slice()[..dim].to_vec() }).collect() };
-    Ok(Reproduction { trajectory: wp(&traj), reference: wp(&reference), verification })
+    let wp = |p: &Vec<V3>| -> Vec<Waypoint> {
+        p.iter()
+            .zip(&phases)
+            .map(|(x, &s)| Waypoint {
+                t: s * model.duration,
+                position: x.as_slice()[..dim].to_vec(),
+            })
+            .collect()
+    };
+    Ok(Reproduction {
+        trajectory: wp(&traj),
+        reference: wp(&reference),
+        verification,
+    })
 }
 
 /// The component adjustment of [`Method::Adaptive`] alone (sec. 4.3): the
 /// model's GMM with the moved spatial means (Δμ_i = Σ_o a_{o,i} n_o) and the
 /// moved component indices. Every other component is bit-identical.
-pub fn adjusted_gmm(model: &TrainedModel, params: &ReproduceParams, tuning: &Tuning) -> Result<(Gmm, Vec<usize>), PlanError> {
+pub fn adjusted_gmm(
+    model: &TrainedModel,
+    params: &ReproduceParams,
+    tuning: &Tuning,
+) -> Result<(Gmm, Vec<usize>), PlanError> {
     validate_params(model, params)?;
     let dim = model.dim;
     let n = params.steps;
@@ -420,7 +520,13 @@ pub fn adjusted_gmm(model: &TrainedModel, params: &ReproduceParams, tuning: &Tun
     let start = v3(params.start.as_deref().unwrap_or(&model.start));
     let goal = v3(params.goal.as_deref().unwrap_or(&model.goal));
     let (reference, _) = reference_path(&model.gmm, &phases, &start, &goal, tuning.end_blend);
-    let ctx = Ctx { scene: &scene, r: params.tool_radius, margin: params.margin, tuning, dim };
+    let ctx = Ctx {
+        scene: &scene,
+        r: params.tool_radius,
+        margin: params.margin,
+        tuning,
+        dim,
+    };
     let h = phase_responsibilities(&model.gmm, &phases);
     let ell = component_ellipses(model.gmm.components(), params.confidence);
     let (_, moved, dmu) = adaptive(&ctx, &reference, &h, &ell, model.gmm.components());
@@ -464,10 +570,12 @@ impl Ctx<'_, '_> {
             let a = if t.x.abs() < 0.9 { V3::x() } else { V3::y() };
             let u = t.cross(&a).normalize();
             let w = t.cross(&u);
-            (0..16).map(|k| {
-                let th = k as f64 * std::f64::consts::TAU / 16.0;
-                u * th.cos() + w * th.sin()
-            }).collect()
+            (0..16)
+                .map(|k| {
+                    let th = k as f64 * std::f64::consts::TAU / 16.0;
+                    u * th.cos() + w * th.sin()
+                })
+                .collect()
         }
     }
 }
@@ -486,7 +594,13 @@ impl Ctx<'_, '_> {
 /// is x_j = r_j + Σ_o p_{o,j} D_o(s_j) n_o, so it equals the unadjusted
 /// reference away from the obstacles; the push is iterated until every point
 /// clears (the worst point of each obstacle is lifted per iteration).
-fn adaptive(ctx: &Ctx, reference: &[V3], h: &[Vec<f64>], ell: &[Ellipse], comps: &[lfd_learn::Component]) -> (Vec<V3>, Vec<usize>, Vec<V3>) {
+fn adaptive(
+    ctx: &Ctx,
+    reference: &[V3],
+    h: &[Vec<f64>],
+    ell: &[Ellipse],
+    comps: &[lfd_learn::Component],
+) -> (Vec<V3>, Vec<usize>, Vec<V3>) {
     let n = reference.len();
     let k = comps.len();
     let no = ctx.scene.len();
@@ -498,10 +612,28 @@ fn adaptive(ctx: &Ctx, reference: &[V3], h: &[Vec<f64>], ell: &[Ellipse], comps:
     }
     let debug = std::env::var_os("LFD_PLAN_DEBUG").is_some();
     // affected components per obstacle (sec. 4.3): ellipse within d_th of the grown obstacle
-    let affected: Vec<Vec<bool>> = ctx.scene.iter().map(|o| ell.iter().map(|e| o.geom.signed_ellipse(o.obstacle, e) - ctx.r <= tu.d_th).collect()).collect();
+    let affected: Vec<Vec<bool>> = ctx
+        .scene
+        .iter()
+        .map(|o| {
+            ell.iter()
+                .map(|e| o.geom.signed_ellipse(o.obstacle, e) - ctx.r <= tu.d_th)
+                .collect()
+        })
+        .collect();
     let dim = ctx.dim;
-    let sig: Vec<nalgebra::Matrix3<f64>> =
-        comps.iter().map(|c| nalgebra::Matrix3::from_fn(|a, b| if a < dim && b < dim { c.covariance[(a + 1, b + 1)] } else { 0.0 })).collect();
+    let sig: Vec<nalgebra::Matrix3<f64>> = comps
+        .iter()
+        .map(|c| {
+            nalgebra::Matrix3::from_fn(|a, b| {
+                if a < dim && b < dim {
+                    c.covariance[(a + 1, b + 1)]
+                } else {
+                    0.0
+                }
+            })
+        })
+        .collect();
     let fade = tu.fade_length.max(1e-9);
     let mut arc = vec![0.0; n];
     for j in 1..n {
@@ -561,7 +693,10 @@ fn adaptive(ctx: &Ctx, reference: &[V3], h: &[Vec<f64>], ell: &[Ellipse], comps:
                 }
             }
         }
-        let s2: Vec<f64> = cand.iter().map(|&i| (dir.transpose() * sig[i] * dir)[(0, 0)].max(1e-12)).collect();
+        let s2: Vec<f64> = cand
+            .iter()
+            .map(|&i| (dir.transpose() * sig[i] * dir)[(0, 0)].max(1e-12))
+            .collect();
         let s2max = s2.iter().copied().fold(0.0, f64::max);
         let tr = (0..m).map(|u| ata[(u, u)]).sum::<f64>().max(1e-12);
         let lambda = tu.stiffness * tr / m as f64;
@@ -600,7 +735,11 @@ fn adaptive(ctx: &Ctx, reference: &[V3], h: &[Vec<f64>], ell: &[Ellipse], comps:
                 let a = j.saturating_sub(1);
                 let b = (j + 1).min(n - 1);
                 let t = reference[b] - reference[a];
-                let t = if t.norm() > 1e-12 { t.normalize() } else { V3::x() };
+                let t = if t.norm() > 1e-12 {
+                    t.normalize()
+                } else {
+                    V3::x()
+                };
                 let p = x[j];
                 let _ = p;
                 let dir = best_direction(ctx, o, &x, &t, goal_target).unwrap_or(nrm);
@@ -648,7 +787,10 @@ fn adaptive(ctx: &Ctx, reference: &[V3], h: &[Vec<f64>], ell: &[Ellipse], comps:
                 push[oi] = solve(oi, &dir, &prof[oi], height[oi]);
             }
             if debug {
-                eprintln!("obst {oi} worst {j} c {c:.5} raise {raise:.3} height {:.5}", height[oi]);
+                eprintln!(
+                    "obst {oi} worst {j} c {c:.5} raise {raise:.3} height {:.5}",
+                    height[oi]
+                );
             }
         }
         if !any {
@@ -658,8 +800,16 @@ fn adaptive(ctx: &Ctx, reference: &[V3], h: &[Vec<f64>], ell: &[Ellipse], comps:
     compose(&push, &dirs, &prof, &mut x);
     follow(ctx, &mut x);
     guard(ctx, &mut x);
-    let moved: Vec<usize> = (0..k).filter(|&i| (0..no).any(|o| push[o][i] != 0.0)).collect();
-    let dmu: Vec<V3> = (0..k).map(|i| (0..no).filter_map(|o| dirs[o].map(|d| d * push[o][i])).sum()).collect();
+    let moved: Vec<usize> = (0..k)
+        .filter(|&i| (0..no).any(|o| push[o][i] != 0.0))
+        .collect();
+    let dmu: Vec<V3> = (0..k)
+        .map(|i| {
+            (0..no)
+                .filter_map(|o| dirs[o].map(|d| d * push[o][i]))
+                .sum()
+        })
+        .collect();
     (x, moved, dmu)
 }
 
@@ -679,12 +829,19 @@ fn best_direction(ctx: &Ctx, o: &SceneObstacle, x: &[V3], t: &V3, target: f64) -
             cands.push(a);
         }
     }
-    let near: Vec<&V3> = x.iter().filter(|p| o.point_lower_bound(p) - ctx.r < target).filter(|p| ctx.clearance(o, p).0 < target).collect();
+    let near: Vec<&V3> = x
+        .iter()
+        .filter(|p| o.point_lower_bound(p) - ctx.r < target)
+        .filter(|p| ctx.clearance(o, p).0 < target)
+        .collect();
     cands
         .into_iter()
         .map(|d| {
             let tmax = o.geom.support_value(&d) + ctx.r + target + 1e-4;
-            let cost: f64 = near.iter().map(|p| need_along(ctx, o, p, &d, target, tmax).powi(2)).sum();
+            let cost: f64 = near
+                .iter()
+                .map(|p| need_along(ctx, o, p, &d, target, tmax).powi(2))
+                .sum();
             (cost, d)
         })
         .min_by(|a, b| a.0.total_cmp(&b.0))
@@ -732,10 +889,27 @@ fn spread(p: &mut [f64], j: usize, v: f64, arc: &[f64], fade: f64) {
 /// Localisation profile of one obstacle (see [`adaptive`]): the normalised
 /// shift each point needs along `dir` to reach clearance `target`, widened by
 /// a smoothstep envelope of arc-length half-width `fade`.
-fn profile(ctx: &Ctx, o: &SceneObstacle, x: &[V3], dir: &V3, target: f64, arc: &[f64], fade: f64) -> (Vec<f64>, f64) {
+fn profile(
+    ctx: &Ctx,
+    o: &SceneObstacle,
+    x: &[V3],
+    dir: &V3,
+    target: f64,
+    arc: &[f64],
+    fade: f64,
+) -> (Vec<f64>, f64) {
     let n = x.len();
     let tmax = o.geom.support_value(dir) + ctx.r + target + 1e-4;
-    let need: Vec<f64> = x.iter().map(|p| if o.point_lower_bound(p) - ctx.r >= target { 0.0 } else { need_along(ctx, o, p, dir, target, tmax) }).collect();
+    let need: Vec<f64> = x
+        .iter()
+        .map(|p| {
+            if o.point_lower_bound(p) - ctx.r >= target {
+                0.0
+            } else {
+                need_along(ctx, o, p, dir, target, tmax)
+            }
+        })
+        .collect();
     let tm = need.iter().copied().fold(0.0, f64::max);
     if tm <= 0.0 {
         return (vec![0.0; n], 0.0);
@@ -837,7 +1011,11 @@ pub fn follow_displacement(c: f64, cp: f64, c0: f64) -> f64 {
     if c >= c0 {
         return 0.0;
     }
-    let f = if c <= cp { 1.0 } else { ((1.0 / c - 1.0 / c0) / (1.0 / cp - 1.0 / c0)).clamp(0.0, 1.0) };
+    let f = if c <= cp {
+        1.0
+    } else {
+        ((1.0 / c - 1.0 / c0) / (1.0 / cp - 1.0 / c0)).clamp(0.0, 1.0)
+    };
     ((c0 - c) * f).max(0.0)
 }
 
@@ -878,16 +1056,33 @@ fn apf_follow(ctx: &Ctx, reference: &[V3], start: &V3, goal: &V3) -> (Vec<V3>, f
 /// Verifies any path (positions of dimension `dim`) against obstacles: the
 /// same check [`reproduce`] applies to its own answers. `goal` is the goal
 /// the path must end at; `reference` (same length) gives the deviations.
-pub fn verify_path(dim: usize, path: &[Vec<f64>], reference: &[Vec<f64>], goal: &[f64], obstacles: &[Obstacle], tool_radius: f64, margin: f64) -> Result<Verification, PlanError> {
+pub fn verify_path(
+    dim: usize,
+    path: &[Vec<f64>],
+    reference: &[Vec<f64>],
+    goal: &[f64],
+    obstacles: &[Obstacle],
+    tool_radius: f64,
+    margin: f64,
+) -> Result<Verification, PlanError> {
     if path.is_empty() || path.len() != reference.len() {
-        return Err(PlanError::InvalidParameter { name: "path", problem: "path and reference must be non-empty and of equal length".into() });
+        return Err(PlanError::InvalidParameter {
+            name: "path",
+            problem: "path and reference must be non-empty and of equal length".into(),
+        });
     }
     for o in obstacles {
         o.validate(dim)?;
     }
     let scene = compile(obstacles, dim)?;
     let tuning = Tuning::default();
-    let ctx = Ctx { scene: &scene, r: tool_radius, margin, tuning: &tuning, dim };
+    let ctx = Ctx {
+        scene: &scene,
+        r: tool_radius,
+        margin,
+        tuning: &tuning,
+        dim,
+    };
     let p: Vec<V3> = path.iter().map(|q| v3(q)).collect();
     let r: Vec<V3> = reference.iter().map(|q| v3(q)).collect();
     Ok(verify(&ctx, &p, &r, &p[0].clone(), &v3(goal), 0.0, vec![]))
@@ -895,7 +1090,15 @@ pub fn verify_path(dim: usize, path: &[Vec<f64>], reference: &[Vec<f64>], goal: 
 
 /// Verifies a path: swept clearance per obstacle, goal error, deviation from
 /// the reference (point by point at the same times), success and reason.
-pub(crate) fn verify(ctx: &Ctx, traj: &[V3], reference: &[V3], start: &V3, goal: &V3, goal_error: f64, adjusted: Vec<usize>) -> Verification {
+pub(crate) fn verify(
+    ctx: &Ctx,
+    traj: &[V3],
+    reference: &[V3],
+    start: &V3,
+    goal: &V3,
+    goal_error: f64,
+    adjusted: Vec<usize>,
+) -> Verification {
     let n = traj.len();
     let mut clearances = Vec::with_capacity(ctx.scene.len());
     let mut min_clearance = f64::INFINITY;
@@ -903,7 +1106,9 @@ pub(crate) fn verify(ctx: &Ctx, traj: &[V3], reference: &[V3], start: &V3, goal:
     let mut worst_segment = vec![0usize; ctx.scene.len()];
     for (oi, o) in ctx.scene.iter().enumerate() {
         // exact signed swept clearance, segments visited by increasing lower bound
-        let mut lb: Vec<(f64, usize)> = (0..n.saturating_sub(1)).map(|j| (o.segment_lower_bound(&traj[j], &traj[j + 1]), j)).collect();
+        let mut lb: Vec<(f64, usize)> = (0..n.saturating_sub(1))
+            .map(|j| (o.segment_lower_bound(&traj[j], &traj[j + 1]), j))
+            .collect();
         if n == 1 {
             lb.push((o.point_lower_bound(&traj[0]), 0));
         }
@@ -921,7 +1126,10 @@ pub(crate) fn verify(ctx: &Ctx, traj: &[V3], reference: &[V3], start: &V3, goal:
             }
         }
         min_clearance = min_clearance.min(best);
-        clearances.push(ObstacleClearance { obstacle_id: o.obstacle.id.clone(), clearance: best });
+        clearances.push(ObstacleClearance {
+            obstacle_id: o.obstacle.id.clone(),
+            clearance: best,
+        });
     }
     let slack = 1e-9;
     for (oi, o) in ctx.scene.iter().enumerate() {
@@ -938,8 +1146,15 @@ pub(crate) fn verify(ctx: &Ctx, traj: &[V3], reference: &[V3], start: &V3, goal:
         }
         let c = clearances[oi].clearance;
         if c < ctx.margin - slack {
-            let what = if c < 0.0 { "collision with" } else { "margin not kept to" };
-            reasons.push(format!("{what} obstacle {}: swept clearance {:.6} m < margin {:.6} m on segment {}", o.obstacle.id, c, ctx.margin, worst_segment[oi]));
+            let what = if c < 0.0 {
+                "collision with"
+            } else {
+                "margin not kept to"
+            };
+            reasons.push(format!(
+                "{what} obstacle {}: swept clearance {:.6} m < margin {:.6} m on segment {}",
+                o.obstacle.id, c, ctx.margin, worst_segment[oi]
+            ));
         }
     }
     let end_error = (traj[n - 1] - goal).norm();
@@ -965,7 +1180,311 @@ pub(crate) fn verify(ctx: &Ctx, traj: &[V3], reference: &[V3], start: &V3, goal:
         max_deviation: max_dev,
         rms_deviation: (sum2 / n as f64).sqrt(),
         adjusted_components: adjusted,
-        reason: if success { None } else { Some(reasons.join("; ")) },
+        reason: if success {
+            None
+        } else {
+            Some(reasons.join("; "))
+        },
         clearances,
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::Shape;
+    use lfd_learn::{Component, TrainingReport};
+    use nalgebra::{DMatrix, DVector};
+    use proptest::prelude::*;
+
+    /// A hand-made 2-D skill: K components along the line (0,0) → (0.12, 0.10),
+    /// long along the path and thin across it, as trained skills are.
+    pub(crate) fn line_model(k: usize, dim: usize) -> TrainedModel {
+        let end = [0.12, 0.10, 0.03];
+        let mut comps = vec![];
+        let len: f64 = end[..dim].iter().map(|e| e * e).sum::<f64>().sqrt();
+        let u: Vec<f64> = end[..dim].iter().map(|e| e / len).collect();
+        for i in 0..k {
+            let s = (i as f64 + 0.5) / k as f64;
+            let mut mean = vec![s];
+            mean.extend(end[..dim].iter().map(|e| e * s));
+            let d = dim + 1;
+            let mut cov = DMatrix::<f64>::zeros(d, d);
+            let st = 0.5 / k as f64;
+            cov[(0, 0)] = st * st;
+            // position follows time: x = s·end (slope), plus across noise
+            for a in 0..dim {
+                cov[(0, a + 1)] = st * st * end[a];
+                cov[(a + 1, 0)] = st * st * end[a];
+                for b in 0..dim {
+                    let along = st * st * end[a] * end[b];
+                    let across = if a == b { 1e-6 } else { 0.0 } - 1e-6 * u[a] * u[b];
+                    cov[(a + 1, b + 1)] = along + across + if a == b { 1e-8 } else { 0.0 };
+                }
+            }
+            comps.push(Component {
+                weight: 1.0 / k as f64,
+                mean: DVector::from_vec(mean),
+                covariance: cov,
+            });
+        }
+        let gmm = Gmm::new(comps).expect("valid model");
+        TrainedModel {
+            gmm,
+            dim,
+            duration: 4.0,
+            start: vec![0.0; dim],
+            goal: end[..dim].to_vec(),
+            report: TrainingReport {
+                components: k,
+                criterion: None,
+                table: vec![],
+                log_likelihood: 0.0,
+                mean_log_likelihood: 0.0,
+                iterations: 0,
+                converged: true,
+                seed: 0,
+                demonstration_ids: vec![],
+                samples: 0,
+                effective_samples: 0.0,
+            },
+        }
+    }
+
+    fn disc(id: &str, c: [f64; 2], r: f64) -> Obstacle {
+        Obstacle {
+            id: id.into(),
+            shape: Shape::Sphere {
+                center: c.to_vec(),
+                radius: r,
+            },
+        }
+    }
+
+    fn params(obstacles: Vec<Obstacle>, method: Method) -> ReproduceParams {
+        ReproduceParams {
+            obstacles,
+            method,
+            ..ReproduceParams::default()
+        }
+    }
+
+    #[test]
+    fn repulsion_is_zero_beyond_its_range() {
+        for c in [0.006, 0.0061, 0.01, 1.0] {
+            assert_eq!(classic_repulsion(c, 0.006, 2e-12), 0.0);
+            assert_eq!(follow_displacement(c, 0.00105, 0.006), 0.0);
+        }
+        assert!(classic_repulsion(0.001, 0.006, 2e-12) > 0.0);
+        assert!(classic_repulsion(0.001, 0.006, 2e-12) > classic_repulsion(0.002, 0.006, 2e-12));
+        assert!((follow_displacement(0.0005, 0.00105, 0.00115) - 0.00065).abs() < 1e-15);
+        assert_eq!(
+            classic_attraction(&[0.0, 1.0], &[1.0, 1.0], 2.0),
+            vec![2.0, 0.0]
+        );
+    }
+
+    #[test]
+    fn plain_gmr_collides_and_says_so() {
+        let m = line_model(6, 2);
+        let r = reproduce(
+            &m,
+            &params(vec![disc("o1", [0.06, 0.05], 0.01)], Method::None),
+        )
+        .unwrap();
+        assert!(!r.verification.success);
+        assert!(r.verification.min_clearance < 0.0);
+        assert!(r.verification.reason.as_deref().unwrap().contains("o1"));
+        assert_eq!(r.verification.rms_deviation, 0.0);
+    }
+
+    #[test]
+    fn adaptive_clears_a_disc_on_the_path_and_keeps_far_part() {
+        let m = line_model(6, 2);
+        let p = params(vec![disc("o1", [0.06, 0.05], 0.01)], Method::Adaptive);
+        let r = reproduce(&m, &p).unwrap();
+        let v = &r.verification;
+        assert!(v.success, "{:?}", v.reason);
+        assert!(v.min_clearance >= p.margin);
+        assert!(
+            !v.adjusted_components.is_empty() && v.adjusted_components.len() < 6,
+            "{:?}",
+            v.adjusted_components
+        );
+        // far from the obstacle the path is the reference, bit for bit
+        let far = r.trajectory.iter().zip(&r.reference).filter(|(_, b)| {
+            ((b.position[0] - 0.06).powi(2) + (b.position[1] - 0.05).powi(2)).sqrt() > 0.04
+        });
+        for (a, b) in far {
+            assert_eq!(a.position, b.position);
+        }
+    }
+
+    #[test]
+    fn unaffected_components_are_bit_identical() {
+        let m = line_model(8, 2);
+        let p = params(vec![disc("o1", [0.03, 0.026], 0.006)], Method::Adaptive);
+        let (g, moved) = adjusted_gmm(&m, &p, &Tuning::default()).unwrap();
+        assert!(!moved.is_empty());
+        for i in 0..8 {
+            let (a, b) = (&g.components()[i], &m.gmm.components()[i]);
+            if moved.contains(&i) {
+                assert_ne!(a.mean, b.mean);
+            } else {
+                assert_eq!(a, b, "component {i} changed");
+            }
+            assert_eq!(a.covariance, b.covariance);
+            assert_eq!(a.weight.to_bits(), b.weight.to_bits());
+            assert_eq!(a.mean[0].to_bits(), b.mean[0].to_bits());
+        }
+    }
+
+    #[test]
+    fn thin_capsule_across_the_path() {
+        let m = line_model(6, 2);
+        // a 3 mm thick bar lying across the path, off-centre
+        let cap = Obstacle {
+            id: "bar".into(),
+            shape: Shape::Capsule {
+                a: vec![0.045, 0.07],
+                b: vec![0.075, 0.035],
+                radius: 0.0015,
+            },
+        };
+        let r = reproduce(&m, &params(vec![cap], Method::Adaptive)).unwrap();
+        assert!(r.verification.success, "{:?}", r.verification.reason);
+        // and a box in 3-D with an orientation
+        let m3 = line_model(6, 3);
+        let q = nalgebra::UnitQuaternion::from_euler_angles(0.3, 0.2, 0.9);
+        let b = Obstacle {
+            id: "b".into(),
+            shape: Shape::Box {
+                center: vec![0.06, 0.05, 0.015],
+                half_extents: vec![0.006, 0.01, 0.004],
+                yaw: 0.0,
+                orientation: Some([q.i, q.j, q.k, q.w]),
+            },
+        };
+        let r = reproduce(&m3, &params(vec![b], Method::Adaptive)).unwrap();
+        assert!(r.verification.success, "{:?}", r.verification.reason);
+    }
+
+    #[test]
+    fn goal_inside_an_obstacle_fails_with_that_reason() {
+        let m = line_model(6, 2);
+        let r = reproduce(
+            &m,
+            &params(vec![disc("dustpan", [0.12, 0.10], 0.002)], Method::Adaptive),
+        )
+        .unwrap();
+        assert!(!r.verification.success);
+        assert!(
+            r.verification
+                .reason
+                .as_deref()
+                .unwrap()
+                .contains("goal is inside obstacle dustpan")
+        );
+        assert_eq!(r.trajectory.last().unwrap().position, vec![0.12, 0.10]);
+    }
+
+    #[test]
+    fn invalid_requests_name_the_parameter() {
+        let m = line_model(4, 2);
+        let mut p = params(vec![], Method::Adaptive);
+        p.steps = 1;
+        assert!(reproduce(&m, &p).unwrap_err().to_string().contains("steps"));
+        p.steps = 10;
+        p.goal = Some(vec![0.0, 0.0, 0.0]);
+        assert!(reproduce(&m, &p).unwrap_err().to_string().contains("goal"));
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(24))]
+        #[test]
+        fn start_and_goal_are_exact(sx in -0.01f64..0.01, sy in -0.01f64..0.01, gx in 0.10f64..0.14, gy in 0.08f64..0.12, steps in 2usize..300, mi in 0usize..4) {
+            let m = line_model(5, 2);
+            let method = [Method::Adaptive, Method::None, Method::ClassicApf, Method::PaperEq27][mi];
+            let mut p = params(vec![disc("o1", [0.06, 0.05], 0.008)], method);
+            p.start = Some(vec![sx, sy]);
+            p.goal = Some(vec![gx, gy]);
+            p.steps = steps;
+            let r = reproduce(&m, &p).unwrap();
+            prop_assert_eq!(r.trajectory.len(), steps);
+            prop_assert_eq!(r.reference.len(), steps);
+            prop_assert_eq!(&r.trajectory[0].position, &vec![sx, sy]);
+            prop_assert_eq!(&r.trajectory[steps - 1].position, &vec![gx, gy]);
+            prop_assert_eq!(r.trajectory[0].t, 0.0);
+            prop_assert_eq!(r.trajectory[steps - 1].t, m.duration);
+        }
+
+        /// An independent check (dense samples of every segment, analytic
+        /// distance to discs and capsules) never sees a violation the
+        /// verification called a success.
+        #[test]
+        fn verification_never_passes_a_penetrating_path(
+            pts in prop::collection::vec((-0.05f64..0.05, -0.05f64..0.05), 2..12),
+            obs in prop::collection::vec((-0.04f64..0.04, -0.04f64..0.04, 0.001f64..0.02, 0.0f64..0.03, -3.2f64..3.2, prop::bool::ANY), 1..4),
+        ) {
+            let path: Vec<Vec<f64>> = pts.iter().map(|&(x, y)| vec![x, y]).collect();
+            let obstacles: Vec<Obstacle> = obs.iter().enumerate().map(|(i, &(x, y, r, l, a, cap))| {
+                let shape = if cap {
+                    Shape::Capsule { a: vec![x, y], b: vec![x + l * a.cos(), y + l * a.sin()], radius: r }
+                } else {
+                    Shape::Sphere { center: vec![x, y], radius: r }
+                };
+                Obstacle { id: format!("o{i}"), shape }
+            }).collect();
+            let (tool, margin) = (0.004, 0.001);
+            let v = verify_path(2, &path, &path, path.last().unwrap(), &obstacles, tool, margin).unwrap();
+            // independent brute force
+            let seg_d = |p: [f64; 2], a: [f64; 2], b: [f64; 2]| {
+                let ab = [b[0] - a[0], b[1] - a[1]];
+                let l2 = ab[0] * ab[0] + ab[1] * ab[1];
+                let t = if l2 > 0.0 { (((p[0] - a[0]) * ab[0] + (p[1] - a[1]) * ab[1]) / l2).clamp(0.0, 1.0) } else { 0.0 };
+                ((a[0] + t * ab[0] - p[0]).powi(2) + (a[1] + t * ab[1] - p[1]).powi(2)).sqrt()
+            };
+            let mut brute = f64::INFINITY;
+            for w in path.windows(2) {
+                for s in 0..=200 {
+                    let t = s as f64 / 200.0;
+                    let p = [w[0][0] + t * (w[1][0] - w[0][0]), w[0][1] + t * (w[1][1] - w[0][1])];
+                    for o in &obstacles {
+                        let d = match &o.shape {
+                            Shape::Sphere { center, radius } => ((p[0] - center[0]).powi(2) + (p[1] - center[1]).powi(2)).sqrt() - radius,
+                            Shape::Capsule { a, b, radius } => seg_d(p, [a[0], a[1]], [b[0], b[1]]) - radius,
+                            _ => unreachable!(),
+                        };
+                        brute = brute.min(d - tool);
+                    }
+                }
+            }
+            // exact swept clearance is never above the sampled one
+            prop_assert!(v.min_clearance <= brute + 1e-9, "verify {} > brute {}", v.min_clearance, brute);
+            if brute < margin - 1e-9 {
+                prop_assert!(!v.success);
+                prop_assert!(v.reason.is_some());
+            }
+            if v.success {
+                prop_assert!(brute >= margin - 1e-9);
+            }
+        }
+
+        /// Ellipse-to-obstacle distance by GJK on the ellipse's support map
+        /// agrees with Eberly's exact point distance (a capsule of zero length is a disc).
+        #[test]
+        fn gjk_ellipse_distance_matches_eberly(cx in -0.03f64..0.03, cy in -0.03f64..0.03, r in 0.001f64..0.01, phi in -3.2f64..3.2, a in 0.002f64..0.02, ratio in 0.05f64..1.0) {
+            let (c, s) = (phi.cos(), phi.sin());
+            let b = a * ratio;
+            let rm = nalgebra::Matrix2::new(c, -s, s, c);
+            let sig = rm * nalgebra::Matrix2::new(a * a / 4.0, 0.0, 0.0, b * b / 4.0) * rm.transpose();
+            let e = Ellipse::from_covariance(&[0.0, 0.0], &DMatrix::from_row_slice(2, 2, sig.as_slice()), 2.0);
+            let exact = e.signed_distance_to_point(&[cx, cy]) - r;
+            prop_assume!(exact > 1e-5); // EPA on overlap is approximate; compare separated pairs
+            let o = Obstacle { id: "c".into(), shape: Shape::Capsule { a: vec![cx, cy], b: vec![cx, cy], radius: r } };
+            let g = Geometry::new(&o, 2).unwrap();
+            let gjk = g.signed_ellipse(&o, &e);
+            prop_assert!((gjk - exact).abs() < 1e-7 + 1e-4 * exact, "gjk {gjk} eberly {exact}");
+        }
     }
 }

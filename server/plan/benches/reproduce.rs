@@ -1,0 +1,24 @@
+//! Criterion bench: `reproduce` with 3 obstacles and 200 steps (paper-sweep).
+use criterion::{Criterion, criterion_group, criterion_main};
+use lfd_plan::Method;
+use lfd_plan::scenario::Scenario;
+
+fn bench(c: &mut Criterion) {
+    let text = include_str!("../tests/data/paper-sweep.json");
+    let s = Scenario::parse("paper-sweep.json", text).expect("scenario");
+    let model = lfd_learn::train(
+        &s.demonstrations().expect("demos"),
+        &s.train_config(),
+        &mut |_| {},
+    )
+    .expect("train");
+    for m in [Method::Adaptive, Method::ClassicApf, Method::None] {
+        let p = s.reproduce_params(m);
+        c.bench_function(&format!("reproduce/{m:?}/3-obstacles/200-steps"), |b| {
+            b.iter(|| lfd_plan::reproduce(&model, &p).expect("reproduce"))
+        });
+    }
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,0 +1,112 @@
+//! End-to-end checks on a few scenario files copied from the shared examples.
+use lfd_plan::Method;
+use lfd_plan::scenario::{Scenario, reproduction_json, run_scenario};
+
+fn load(name: &str) -> Scenario {
+    let path = format!("{}/tests/data/{name}", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(&path).expect("test data");
+    Scenario::parse(name, &text).unwrap_or_else(|e| panic!("{e}"))
+}
+
+#[test]
+fn scenarios_succeed_with_the_margin_kept() {
+    for name in ["paper-sweep.json", "s-curve-1.json", "sweep-3d-0.json"] {
+        let s = load(name);
+        let out = run_scenario(&s, Method::Adaptive).unwrap_or_else(|e| panic!("{e}"));
+        let v = &out.reproduction.verification;
+        assert!(v.success, "{name}: {:?}", v.reason);
+        assert!(v.min_clearance >= s.margin, "{name}: {}", v.min_clearance);
+        assert_eq!(out.reproduction.trajectory.len(), s.steps);
+        let j = reproduction_json(&out.reproduction, out.train_s, out.reproduce_s);
+        assert_eq!(j["verification"]["success"], true);
+        assert!(j["verification"]["min_clearance"].is_f64());
+        assert_eq!(j["verification"]["reason"], "");
+        assert_eq!(j["trajectory"].as_array().unwrap().len(), s.steps);
+        assert!(j["timing"]["train_s"].is_f64());
+        // no avoidance collides on these scenes, and says why
+        let (r, _) = lfd_plan::scenario::reproduce_timed(&out.model, &s, Method::None).unwrap();
+        assert!(!r.verification.success && r.verification.reason.is_some());
+    }
+}
+
+#[test]
+fn malformed_files_are_rejected_naming_file_key_and_problem() {
+    let base = r#"{"name": "x", "dimension": 2, "demonstrations": [{"samples": [[0,0,0],[1,1,1],[2,2,2],[3,3,3]]}],
+        "train": {"components": 2}, "tool_radius": 0.004, "margin": 0.001, "steps": 50, "obstacles": OBS}"#;
+    let cases = [
+        (
+            r#"[{"id": "o1", "sphere": {"center": [0, 0], "radius": 1}}, {"id": "o2", "box": {"center": [0, 0], "half_extents": [1, 2, 3], "yaw": 0}}]"#,
+            "paper-sweep.json: obstacles[1].box.half_extents: expected 2 numbers, got 3",
+        ),
+        (
+            r#"[{"id": "o1", "sphere": {"center": [0, 0], "radius": 1, "colour": 3}}]"#,
+            "paper-sweep.json: obstacles[0].sphere.colour: unknown key",
+        ),
+        (
+            r#"[{"id": "o1", "sphere": {"center": [0, 0], "radius": -1}}]"#,
+            "obstacles[0].sphere.radius: must be > 0",
+        ),
+        (
+            r#"[{"id": "o1"}]"#,
+            "obstacles[0]: expected exactly one shape key",
+        ),
+        (
+            r#"[{"id": "o1", "cone": {}}]"#,
+            "obstacles[0].cone: unknown key",
+        ),
+    ];
+    for (obs, want) in cases {
+        let e = Scenario::parse("paper-sweep.json", &base.replace("OBS", obs))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(want), "{e}\nwanted: {want}");
+    }
+    let e = Scenario::parse(
+        "a.json",
+        r#"{"dimension": 2, "demonstrations": [], "extra": 1}"#,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.starts_with("a.json: extra: unknown key"), "{e}");
+    let e = Scenario::parse("a.json", "{ nope").unwrap_err().to_string();
+    assert!(e.starts_with("a.json: (root): not valid JSON"), "{e}");
+    let e = Scenario::parse(
+        "a.json",
+        &base
+            .replace("OBS", "[]")
+            .replace(r#"{"components": 2}"#, r#"{"criterion": "mdl"}"#),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("train.criterion"), "{e}");
+    let e = Scenario::parse(
+        "a.json",
+        &base.replace("OBS", "[]").replace("[2,2,2]", "[2,2]"),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("demonstrations[0].samples[2]: expected 3 numbers"),
+        "{e}"
+    );
+}
+
+#[test]
+fn selection_train_spec_converts() {
+    let text = r#"{"dimension": 3, "demonstrations": [{"samples": [[0,0,0,0],[1,1,1,1],[2,2,2,2],[3,3,3,3]]}],
+        "train": {"criterion": "aic", "max_components": 4}, "obstacles": [{"id": "b", "box": {"center": [0,0,0], "half_extents": [1,1,1], "orientation": [0,0,0,1]}}]}"#;
+    let s = Scenario::parse("s.json", text).unwrap();
+    let c = s.train_config();
+    assert_eq!(
+        c.components,
+        lfd_learn::ComponentChoice::Select {
+            criterion: lfd_learn::Criterion::Aic,
+            min: 1,
+            max: 4
+        }
+    );
+    let p = s.reproduce_params(Method::ClassicApf);
+    assert_eq!(p.steps, 200);
+    assert_eq!(p.obstacles.len(), 1);
+    assert_eq!(s.demonstrations().unwrap().len(), 1);
+}
