@@ -99,47 +99,101 @@ pub fn choose(table: &[CriterionScore], criterion: Criterion) -> Option<usize> {
 /// Densely resampled trajectories are strongly autocorrelated: neighbouring
 /// rows carry almost the same information, so the textbook BIC (which assumes
 /// independent samples) keeps rewarding extra components up to the largest K
-/// tried. The remedy used here is temporal thinning through the integrated
-/// autocorrelation time: for each demonstration, the residual series is its
-/// deviation from the across-demonstration mean at the same phase (with a
-/// single demonstration: its first differences); per coordinate, the
-/// integrated autocorrelation time `tau = 1 + 2 sum_l rho(l)` is estimated
-/// with Geyer's initial monotone sequence
-/// ([`integrated_autocorrelation_time`]); the demonstration contributes `N / tau` independent samples
-/// (tau taken as the mean over coordinates, clamped to `[1, N]`). The total is
-/// clamped to `[2, n]`.
+/// tried, more so the denser the resampling. The count used here is a
+/// property of the demonstrations, not of the sampling grid: **thinning at the
+/// resolution of the demonstrations' own spread**.
+///
+/// * The spread is the pooled per-coordinate standard deviation of the
+///   demonstrations about their per-phase mean,
+///   `sigma = sqrt(sum_{d,j,c} (x_dc(j) - mean_c(j))^2 / (D N dim))`.
+/// * Two equal Gaussians of standard deviation `sigma` can be told apart
+///   (their mixture is bimodal) only when their centres are more than
+///   `2 sigma` apart. So each demonstration is thinned along its own path:
+///   a sample is kept when it lies at least `2 sigma` from the last kept one
+///   ([`resolvable_samples`]); the kept samples are the demonstration's
+///   independent observations of the skill's shape.
+/// * `n_eff` is the sum of the kept counts over demonstrations, clamped to
+///   `[2, n]`.
+///
+/// The count tends to `path length / (2 sigma)` per demonstration as the
+/// resampling gets denser, so the criteria stop depending on the grid. With
+/// a single demonstration (or identical copies, `sigma = 0`) there is no
+/// spread: the demonstration counts as `N / tau` samples, `tau` being the
+/// integrated autocorrelation time of its first differences
+/// ([`integrated_autocorrelation_time`], mean over coordinates, clamped to
+/// `[1, N]`).
 pub fn effective_sample_size(aligned: &crate::AlignedData) -> f64 {
     let n_per = aligned.points_per_demo;
     let dim = aligned.dim;
     let n_demos = aligned.rows.len() / n_per.max(1);
     let total = aligned.rows.len() as f64;
-    if n_demos == 0 || n_per < 4 {
+    if n_demos == 0 || n_per < 4 || dim == 0 {
         return total.max(1.0);
     }
     let demo_rows = |d: usize| &aligned.rows[d * n_per..(d + 1) * n_per];
-    let mut n_eff = 0.0;
-    for d in 0..n_demos {
-        let mut tau_sum = 0.0;
-        for c in 0..dim {
-            let series: Vec<f64> = if n_demos >= 2 {
-                (0..n_per)
-                    .map(|j| {
-                        let mean = (0..n_demos).map(|e| demo_rows(e)[j][1 + c]).sum::<f64>()
-                            / n_demos as f64;
-                        demo_rows(d)[j][1 + c] - mean
-                    })
-                    .collect()
-            } else {
-                (1..n_per)
-                    .map(|j| demo_rows(d)[j][1 + c] - demo_rows(d)[j - 1][1 + c])
-                    .collect()
-            };
-            tau_sum += integrated_autocorrelation_time(&series);
+    let sigma = if n_demos >= 2 {
+        let mut ss = 0.0;
+        for j in 0..n_per {
+            for c in 0..dim {
+                let mean =
+                    (0..n_demos).map(|e| demo_rows(e)[j][1 + c]).sum::<f64>() / n_demos as f64;
+                ss += (0..n_demos)
+                    .map(|e| (demo_rows(e)[j][1 + c] - mean).powi(2))
+                    .sum::<f64>();
+            }
         }
+        (ss / (n_demos * n_per * dim) as f64).sqrt()
+    } else {
+        0.0
+    };
+    let n_eff = if sigma > 0.0 && sigma.is_finite() {
+        (0..n_demos)
+            .map(|d| {
+                let path: Vec<&[f64]> = demo_rows(d).iter().map(|r| &r[1..]).collect();
+                resolvable_samples(&path, 2.0 * sigma) as f64
+            })
+            .sum::<f64>()
+    } else {
+        // No spread to resolve against: one demonstration's worth of
+        // samples, thinned by the correlation of its increments.
+        let rows = demo_rows(0);
+        let tau_sum: f64 = (0..dim)
+            .map(|c| {
+                let diffs: Vec<f64> = (1..n_per)
+                    .map(|j| rows[j][1 + c] - rows[j - 1][1 + c])
+                    .collect();
+                integrated_autocorrelation_time(&diffs)
+            })
+            .sum();
         let tau = (tau_sum / dim as f64).clamp(1.0, n_per as f64);
-        n_eff += n_per as f64 / tau;
-    }
+        n_per as f64 / tau
+    };
     n_eff.clamp(2.0_f64.min(total), total)
+}
+
+/// Number of samples kept when `path` is thinned to a minimum spacing of
+/// `spacing`: the first sample is kept, then every sample whose Euclidean
+/// distance to the last kept one is at least `spacing`. Tends to
+/// `1 + length / spacing` for a path sampled densely enough, whatever the
+/// sampling rate. Every sample is kept when `spacing` is not positive.
+pub fn resolvable_samples(path: &[&[f64]], spacing: f64) -> usize {
+    let Some(first) = path.first() else {
+        return 0;
+    };
+    if !(spacing > 0.0) {
+        return path.len();
+    }
+    let s2 = spacing * spacing;
+    let mut last = *first;
+    let mut kept = 1;
+    for p in &path[1..] {
+        let d2: f64 = p.iter().zip(last).map(|(a, b)| (a - b) * (a - b)).sum();
+        if d2 >= s2 {
+            kept += 1;
+            last = p;
+        }
+    }
+    kept
 }
 
 /// Integrated autocorrelation time `tau = 1 + 2 sum_{l>=1} rho(l)` by Geyer's

@@ -1,7 +1,8 @@
 //! Training on the shipped scenario demonstrations (copies of
 //! `shared/scenarios/*.json` in `tests/data/`).
 use lfd_learn::{
-    ComponentChoice, Criterion, Demonstration, GmmParams, TrainConfig, benchmark_rows, train,
+    AlignConfig, ComponentChoice, Criterion, Demonstration, GmmParams, TrainConfig, TrainedModel,
+    align, benchmark_rows, train,
 };
 
 fn demos(json: &str) -> Vec<Demonstration> {
@@ -21,15 +22,7 @@ fn demos(json: &str) -> Vec<Demonstration> {
 #[test]
 fn sweep_bic_selects_a_sensible_k() {
     let d = demos(include_str!("data/sweep-bic.json"));
-    let cfg = TrainConfig {
-        components: ComponentChoice::Select {
-            criterion: Criterion::Bic,
-            min: 1,
-            max: 10,
-        },
-        ..TrainConfig::default()
-    };
-    let m = train(&d, &cfg, &mut |_| {}).unwrap();
+    let (m, naive_k, _) = select_bic(&d, 100);
     println!(
         "n_eff = {:.1} of {} rows",
         m.report.effective_samples, m.report.samples
@@ -41,29 +34,18 @@ fn sweep_bic_selects_a_sensible_k() {
         );
     }
     println!("chosen K = {}", m.report.components);
-    // The trap this remedies: textbook BIC (n_eff = n) on the same fits.
-    let naive: Vec<_> = m
-        .report
-        .table
-        .iter()
-        .map(|s| {
-            lfd_learn::select::score(
-                s.components,
-                3,
-                s.log_likelihood,
-                m.report.samples,
-                m.report.samples as f64,
-                s.iterations,
-                s.converged,
-            )
-        })
-        .collect();
-    let naive_k = lfd_learn::select::choose(&naive, Criterion::Bic).unwrap();
     println!(
         "textbook BIC (n = {}) would choose K = {naive_k}",
         m.report.samples
     );
-    assert!(naive_k > m.report.components);
+    // At the default 100 points per demonstration the samples are about as
+    // far apart as the demonstrations' spread, so thinning removes little and
+    // the choice may equal textbook BIC's (it must never exceed it). The
+    // previous expectation (strictly fewer than textbook BIC here) encoded
+    // the over-conservative n_eff of the old estimator; the trap itself is
+    // the growth with density, checked in
+    // `selection_is_stable_under_denser_resampling`.
+    assert!(naive_k >= m.report.components);
     assert!(
         m.report.components > 1 && m.report.components < 10,
         "K = {}",
@@ -122,52 +104,121 @@ fn three_d_trains() {
     assert_eq!(m.gmm.dim(), 4);
 }
 
-/// The remedy's point: the choice barely moves when the same demonstrations
-/// are resampled 10x denser, while textbook BIC keeps adding components.
+/// BIC over 1..=10 at `points` per demonstration: the model, the K textbook
+/// BIC (n_eff = n) would choose on the same fits, and the RMS distance (m)
+/// between the model's GMR mean and the per-phase mean of the aligned
+/// demonstrations.
+fn select_bic(d: &[Demonstration], points: usize) -> (TrainedModel, usize, f64) {
+    let cfg = TrainConfig {
+        components: ComponentChoice::Select {
+            criterion: Criterion::Bic,
+            min: 1,
+            max: 10,
+        },
+        align: AlignConfig {
+            resample_points: points,
+            window: 0.1,
+        },
+        ..TrainConfig::default()
+    };
+    let m = train(d, &cfg, &mut |_| {}).unwrap();
+    let naive: Vec<_> = m
+        .report
+        .table
+        .iter()
+        .map(|s| {
+            lfd_learn::select::score(
+                s.components,
+                m.dim + 1,
+                s.log_likelihood,
+                m.report.samples,
+                m.report.samples as f64,
+                0,
+                true,
+            )
+        })
+        .collect();
+    let naive_k = lfd_learn::select::choose(&naive, Criterion::Bic).unwrap();
+    let aligned = align(d, &cfg.align).unwrap();
+    let n = aligned.points_per_demo;
+    let n_demos = aligned.rows.len() / n;
+    let phases: Vec<f64> = (0..n).map(|j| aligned.rows[j][0]).collect();
+    let gmr = m.gmm.regress_phase(&phases);
+    let mut sq = 0.0;
+    for j in 0..n {
+        for c in 0..m.dim {
+            let mean = (0..n_demos)
+                .map(|e| aligned.rows[e * n + j][1 + c])
+                .sum::<f64>()
+                / n_demos as f64;
+            sq += (gmr[j].mean[c] - mean).powi(2);
+        }
+    }
+    (m, naive_k, (sq / n as f64).sqrt())
+}
+
+/// The remedy's two properties on one scenario: BIC over 1..=10 keeps the
+/// shape (K >= 3, GMR mean within 3 mm RMS of the demonstrations' per-phase
+/// mean; measured at most 1.2 mm over the shipped scenarios), and the choice
+/// barely moves when the same demonstrations are resampled at 100, 400 and
+/// 1000 points, while textbook BIC keeps adding components.
+fn shape_kept_and_density_ignored(json: &str, name: &str) {
+    let d = demos(json);
+    let mut ks = Vec::new();
+    let mut naive_ks = Vec::new();
+    for points in [100, 400, 1000] {
+        let (m, naive_k, rms) = select_bic(&d, points);
+        let k = m.report.components;
+        println!(
+            "{name} N={points}: n_eff {:.1} of {} rows, K = {k} (textbook {naive_k}), GMR RMS {:.2} mm",
+            m.report.effective_samples,
+            m.report.samples,
+            rms * 1e3
+        );
+        assert!(k >= 3, "{name} N={points}: K = {k}");
+        assert!(rms < 3e-3, "{name} N={points}: GMR RMS {rms} m");
+        assert!(
+            k <= naive_k,
+            "{name} N={points}: K = {k} > textbook {naive_k}"
+        );
+        ks.push(k);
+        naive_ks.push(naive_k);
+    }
+    let spread = ks.iter().max().unwrap() - ks.iter().min().unwrap();
+    assert!(spread <= 1, "{name}: K at 100/400/1000 points = {ks:?}");
+    assert!(
+        naive_ks[2] > ks[2] && naive_ks[2] > naive_ks[0],
+        "{name}: textbook {naive_ks:?}, ours {ks:?}"
+    );
+}
+
+#[test]
+fn s_curve_0_keeps_its_shape() {
+    shape_kept_and_density_ignored(include_str!("data/s-curve-0.json"), "s-curve-0");
+}
+
+#[test]
+fn s_curve_1_keeps_its_shape() {
+    shape_kept_and_density_ignored(include_str!("data/s-curve-1.json"), "s-curve-1");
+}
+
+#[test]
+fn s_curve_3_keeps_its_shape() {
+    shape_kept_and_density_ignored(include_str!("data/s-curve-3.json"), "s-curve-3");
+}
+
+/// The original trap scenario (textbook BIC: 4 at 100 points, 7 at 1000).
 #[test]
 fn selection_is_stable_under_denser_resampling() {
-    let d = demos(include_str!("data/sweep-bic.json"));
-    let pick = |points: usize| {
-        let cfg = TrainConfig {
-            components: ComponentChoice::Select {
-                criterion: Criterion::Bic,
-                min: 1,
-                max: 10,
-            },
-            align: lfd_learn::AlignConfig {
-                resample_points: points,
-                window: 0.1,
-            },
-            ..TrainConfig::default()
-        };
-        let m = train(&d, &cfg, &mut |_| {}).unwrap();
-        let naive: Vec<_> = m
-            .report
-            .table
-            .iter()
-            .map(|s| {
-                lfd_learn::select::score(
-                    s.components,
-                    3,
-                    s.log_likelihood,
-                    m.report.samples,
-                    m.report.samples as f64,
-                    0,
-                    true,
-                )
-            })
-            .collect();
-        (
-            m.report.components,
-            lfd_learn::select::choose(&naive, Criterion::Bic).unwrap(),
-            m.report.effective_samples,
-        )
-    };
-    let (k100, naive100, n100) = pick(100);
-    let (k1000, naive1000, n1000) = pick(1000);
-    println!(
-        "resample 100: K={k100} (n_eff {n100:.1}), textbook K={naive100}; resample 1000: K={k1000} (n_eff {n1000:.1}), textbook K={naive1000}"
-    );
-    assert!(k100.abs_diff(k1000) <= 1);
-    assert!(naive1000 > k1000 && naive1000 > naive100);
+    shape_kept_and_density_ignored(include_str!("data/sweep-bic.json"), "sweep-bic");
+}
+
+#[test]
+fn paper_sweep_keeps_its_shape() {
+    shape_kept_and_density_ignored(include_str!("data/paper-sweep.json"), "paper-sweep");
+}
+
+#[test]
+fn sweep_3d_keeps_its_shape() {
+    shape_kept_and_density_ignored(include_str!("data/sweep-3d-0.json"), "sweep-3d-0");
 }
