@@ -1,2 +1,20 @@
 //! The `lfd.v1` gRPC skill service (issue 4).
+//!
+//! - [`engine`]: every operation on domain types over a [`lfd_store::SkillStore`]
+//!   (used by the gRPC handlers and by the CLI in-process).
+//! - [`convert`]: the one place where protobuf meets domain types.
+//! - [`grpc`]: thin tonic handlers and the one error -> status mapping.
+//! - [`server`]: configuration, binding, health, reflection, graceful shutdown.
 #![warn(missing_docs)]
+
+pub mod convert;
+pub mod engine;
+pub mod error;
+pub mod grpc;
+pub mod names;
+pub mod robot;
+pub mod server;
+
+pub use engine::{Engine, Limits};
+pub use error::EngineError;
+pub use server::{ServerConfig, ServerHandle, open_store, serve, spawn};

@@ -1,2 +1,186 @@
-//! `lfd-server`: serves `lfd.v1.SkillService`.
-fn main() {}
+//! `lfd-server`: serves `lfd.v1.SkillService`, `grpc.health.v1.Health` and
+//! server reflection. `lfd-server health --addr HOST:PORT` checks a running
+//! server (exit 0 iff SERVING), for container health checks.
+use std::net::SocketAddr;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use clap::{Parser, Subcommand, ValueEnum};
+use lfd_service::server::{DEFAULT_LISTEN, DEFAULT_STORE};
+use lfd_service::{Limits, ServerConfig};
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum LogFormat {
+    Text,
+    Json,
+}
+
+/// The lfd skill server.
+#[derive(Debug, Parser)]
+#[command(name = "lfd-server", version, about)]
+struct Cli {
+    /// Address to serve gRPC on.
+    #[arg(long, env = "LFD_LISTEN", default_value = DEFAULT_LISTEN)]
+    listen: SocketAddr,
+    /// Skill store: a redb file path (embedded) or a postgres:// URL.
+    #[arg(long, env = "LFD_STORE", default_value = DEFAULT_STORE)]
+    store: String,
+    /// Log format.
+    #[arg(long, env = "LFD_LOG_FORMAT", value_enum, default_value = "text")]
+    log_format: LogFormat,
+    /// Largest decoded gRPC message, bytes.
+    #[arg(long, env = "LFD_MAX_MESSAGE_BYTES", default_value_t = 4 * 1024 * 1024)]
+    max_message_bytes: usize,
+    /// Most samples in one upload.
+    #[arg(long, env = "LFD_MAX_UPLOAD_SAMPLES", default_value_t = 1_000_000)]
+    max_upload_samples: usize,
+    /// Most samples stored per skill.
+    #[arg(long, env = "LFD_MAX_SKILL_SAMPLES", default_value_t = 2_000_000)]
+    max_skill_samples: usize,
+    /// Most trainings running at once (0 = number of CPUs).
+    #[arg(long, env = "LFD_MAX_CONCURRENT_TRAINING", default_value_t = 0)]
+    max_concurrent_training: usize,
+    /// Seconds between store pings of the health service.
+    #[arg(long, env = "LFD_HEALTH_INTERVAL", default_value_t = 5.0)]
+    health_interval: f64,
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Asks a running server's health service; exits 0 iff it is SERVING.
+    Health {
+        /// Server address (`HOST:PORT` or `http://HOST:PORT`).
+        #[arg(long, default_value = DEFAULT_LISTEN)]
+        addr: String,
+        /// Service to ask about (empty = the whole server).
+        #[arg(long, default_value = "")]
+        service: String,
+        /// Give up after this many seconds.
+        #[arg(long, default_value_t = 3.0)]
+        timeout: f64,
+    },
+}
+
+fn init_logs(format: LogFormat) {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let b = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr);
+    match format {
+        LogFormat::Json => b.json().init(),
+        LogFormat::Text => b.init(),
+    }
+}
+
+async fn health(addr: String, service: String, timeout: f64) -> ExitCode {
+    use tonic_health::pb::health_check_response::ServingStatus;
+    use tonic_health::pb::{HealthCheckRequest, health_client::HealthClient};
+    let url = if addr.contains("://") {
+        addr
+    } else {
+        format!("http://{addr}")
+    };
+    let t = Duration::from_secs_f64(timeout.max(0.1));
+    let check = async {
+        let ch = tonic::transport::Endpoint::from_shared(url.clone())?
+            .connect_timeout(t)
+            .connect()
+            .await?;
+        let r = HealthClient::new(ch)
+            .check(HealthCheckRequest { service })
+            .await?;
+        Ok::<_, Box<dyn std::error::Error>>(r.into_inner().status)
+    };
+    match tokio::time::timeout(t, check).await {
+        Ok(Ok(s)) if s == ServingStatus::Serving as i32 => {
+            println!("SERVING");
+            ExitCode::SUCCESS
+        }
+        Ok(Ok(s)) => {
+            println!(
+                "{}",
+                ServingStatus::try_from(s)
+                    .map(|s| s.as_str_name())
+                    .unwrap_or("UNKNOWN")
+            );
+            ExitCode::FAILURE
+        }
+        Ok(Err(e)) => {
+            eprintln!("lfd-server health: {url}: {e}");
+            ExitCode::FAILURE
+        }
+        Err(_) => {
+            eprintln!("lfd-server health: {url}: no answer within {timeout} s");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => tracing::info!("SIGINT: shutting down"),
+        _ = term => tracing::info!("SIGTERM: shutting down"),
+    }
+}
+
+#[tokio::main]
+async fn main() -> ExitCode {
+    let cli = Cli::parse();
+    if let Some(Command::Health {
+        addr,
+        service,
+        timeout,
+    }) = cli.command
+    {
+        return health(addr, service, timeout).await;
+    }
+    init_logs(cli.log_format);
+    let mut limits = Limits {
+        max_message_bytes: cli.max_message_bytes,
+        max_upload_samples: cli.max_upload_samples,
+        max_skill_samples: cli.max_skill_samples,
+        ..Limits::default()
+    };
+    if cli.max_concurrent_training > 0 {
+        limits.max_concurrent_training = cli.max_concurrent_training;
+    }
+    let config = ServerConfig {
+        listen: cli.listen,
+        limits,
+        health_interval: Duration::from_secs_f64(cli.health_interval.max(0.05)),
+    };
+    let store = match lfd_service::open_store(&cli.store).await {
+        Ok(s) => s,
+        Err(e) => {
+            tracing::error!("{e}");
+            eprintln!("lfd-server: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    tracing::info!(store = %cli.store, listen = %cli.listen, "starting lfd-server");
+    match lfd_service::serve(config, store, shutdown_signal()).await {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!("{e}");
+            eprintln!("lfd-server: {e}");
+            ExitCode::from(1)
+        }
+    }
+}

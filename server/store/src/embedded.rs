@@ -1,1 +1,410 @@
-//! Embedded ACID backend on redb (issue 4).
+//! Embedded ACID backend on redb (issue 4): one file, crash-safe.
+//!
+//! # Layout
+//!
+//! Three redb tables in one file:
+//! - `meta`: `"schema_version"` -> [`crate::SCHEMA_VERSION`];
+//! - `heads`: skill id -> JSON [`crate::SkillHead`] (latest revision, etag, aliases);
+//! - `revisions`: `(skill id, revision)` -> JSON [`SkillRecord`], immutable.
+//!
+//! # Guarantees
+//!
+//! - Every write is one redb write transaction committed with
+//!   `Durability::Immediate`: when a call returns `Ok`, the change is on disk
+//!   and survives a `kill -9` or power loss; a write interrupted before its
+//!   commit leaves nothing behind.
+//! - redb admits one writer at a time (writes are serialised) and any number
+//!   of concurrent readers, which see the last committed state (MVCC).
+//! - The compare-and-swap on etag and base revision is done inside the write
+//!   transaction, so two writers on the same base cannot both succeed.
+//!
+//! All redb calls block, so they run on tokio's blocking pool.
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use async_trait::async_trait;
+use redb::{Database, ReadableDatabase, ReadableTable, TableDefinition};
+
+use crate::{
+    Page, SCHEMA_VERSION, SkillHead, SkillRecord, SkillStore, StoreError, new_etag, now_ms,
+};
+
+const META: TableDefinition<&str, u64> = TableDefinition::new("meta");
+const HEADS: TableDefinition<&str, &[u8]> = TableDefinition::new("heads");
+const REVISIONS: TableDefinition<(&str, u64), &[u8]> = TableDefinition::new("revisions");
+
+/// The embedded skill store (redb file).
+#[derive(Clone)]
+pub struct EmbeddedStore {
+    db: Arc<Database>,
+    path: PathBuf,
+}
+
+impl std::fmt::Debug for EmbeddedStore {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("EmbeddedStore")
+            .field("path", &self.path)
+            .finish()
+    }
+}
+
+fn internal(e: impl std::fmt::Display) -> StoreError {
+    StoreError::Internal(e.to_string())
+}
+
+fn encode<T: serde::Serialize>(v: &T) -> Result<Vec<u8>, StoreError> {
+    serde_json::to_vec(v).map_err(internal)
+}
+
+fn decode<T: serde::de::DeserializeOwned>(what: &str, bytes: &[u8]) -> Result<T, StoreError> {
+    serde_json::from_slice(bytes)
+        .map_err(|e| StoreError::Internal(format!("corrupt {what} in the store: {e}")))
+}
+
+fn hex(s: &str) -> String {
+    s.bytes().map(|b| format!("{b:02x}")).collect()
+}
+
+fn unhex(s: &str) -> Option<String> {
+    if s.len() % 2 != 0 {
+        return None;
+    }
+    let bytes: Option<Vec<u8>> = (0..s.len())
+        .step_by(2)
+        .map(|i| u8::from_str_radix(s.get(i..i + 2)?, 16).ok())
+        .collect();
+    String::from_utf8(bytes?).ok()
+}
+
+fn bad_token(token: &str) -> StoreError {
+    StoreError::InvalidArgument(format!(
+        "page_token {token:?} was not issued by this server; omit it to start from the first page"
+    ))
+}
+
+impl EmbeddedStore {
+    /// Opens (or creates) the store file at `path`. Refuses a file written
+    /// with a newer schema version, or a file that is not a redb database.
+    pub fn open(path: impl AsRef<Path>) -> Result<Self, StoreError> {
+        let path = path.as_ref().to_path_buf();
+        if let Some(parent) = path.parent() {
+            if !parent.as_os_str().is_empty() && !parent.exists() {
+                std::fs::create_dir_all(parent).map_err(|e| {
+                    StoreError::Internal(format!(
+                        "cannot create directory {}: {e}",
+                        parent.display()
+                    ))
+                })?;
+            }
+        }
+        let db = Database::create(&path).map_err(|e| {
+            StoreError::Internal(format!("cannot open store file {}: {e}", path.display()))
+        })?;
+        let tx = db.begin_write().map_err(internal)?;
+        {
+            let mut meta = tx.open_table(META).map_err(internal)?;
+            let found = meta
+                .get("schema_version")
+                .map_err(internal)?
+                .map(|g| g.value());
+            match found {
+                None => {
+                    meta.insert("schema_version", SCHEMA_VERSION as u64)
+                        .map_err(internal)?;
+                }
+                Some(v) if v > SCHEMA_VERSION as u64 => {
+                    return Err(StoreError::Internal(format!(
+                        "store file {} has schema version {v}, newer than this server's {SCHEMA_VERSION}; upgrade lfd-server",
+                        path.display()
+                    )));
+                }
+                Some(_) => {}
+            }
+            tx.open_table(HEADS).map_err(internal)?;
+            tx.open_table(REVISIONS).map_err(internal)?;
+        }
+        tx.commit().map_err(internal)?;
+        Ok(Self {
+            db: Arc::new(db),
+            path,
+        })
+    }
+
+    /// Path of the store file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    async fn blocking<T: Send + 'static>(
+        &self,
+        f: impl FnOnce(&Database) -> Result<T, StoreError> + Send + 'static,
+    ) -> Result<T, StoreError> {
+        let db = self.db.clone();
+        tokio::task::spawn_blocking(move || f(&db))
+            .await
+            .map_err(|e| StoreError::Internal(format!("store task failed: {e}")))?
+    }
+}
+
+fn read_head(
+    heads: &impl ReadableTable<&'static str, &'static [u8]>,
+    id: &str,
+) -> Result<Option<SkillHead>, StoreError> {
+    match heads.get(id).map_err(internal)? {
+        Some(g) => Ok(Some(decode("skill head", g.value())?)),
+        None => Ok(None),
+    }
+}
+
+fn read_revision(
+    revs: &impl ReadableTable<(&'static str, u64), &'static [u8]>,
+    id: &str,
+    revision: u64,
+) -> Result<Option<SkillRecord>, StoreError> {
+    match revs.get((id, revision)).map_err(internal)? {
+        Some(g) => Ok(Some(decode("skill revision", g.value())?)),
+        None => Ok(None),
+    }
+}
+
+fn not_found(id: &str) -> StoreError {
+    StoreError::NotFound(format!("skill {id}"))
+}
+
+#[async_trait]
+impl SkillStore for EmbeddedStore {
+    async fn create(&self, mut record: SkillRecord) -> Result<SkillRecord, StoreError> {
+        self.blocking(move |db| {
+            let tx = db.begin_write().map_err(internal)?;
+            {
+                let mut heads = tx.open_table(HEADS).map_err(internal)?;
+                if heads.get(record.id.as_str()).map_err(internal)?.is_some() {
+                    return Err(StoreError::AlreadyExists(record.id));
+                }
+                let now = now_ms();
+                record.revision = 1;
+                record.etag = new_etag(1);
+                record.create_time_ms = now;
+                record.update_time_ms = now;
+                let mut revs = tx.open_table(REVISIONS).map_err(internal)?;
+                revs.insert((record.id.as_str(), 1), encode(&record)?.as_slice())
+                    .map_err(internal)?;
+                heads
+                    .insert(
+                        record.id.as_str(),
+                        encode(&SkillHead::of(&record))?.as_slice(),
+                    )
+                    .map_err(internal)?;
+            }
+            tx.commit().map_err(internal)?;
+            Ok(record)
+        })
+        .await
+    }
+
+    async fn get(&self, id: &str, revision: Option<u64>) -> Result<SkillRecord, StoreError> {
+        let id = id.to_string();
+        self.blocking(move |db| {
+            let tx = db.begin_read().map_err(internal)?;
+            let heads = tx.open_table(HEADS).map_err(internal)?;
+            let head = read_head(&heads, &id)?.ok_or_else(|| not_found(&id))?;
+            let rev = revision.unwrap_or(head.revision);
+            let revs = tx.open_table(REVISIONS).map_err(internal)?;
+            read_revision(&revs, &id, rev)?
+                .ok_or_else(|| StoreError::NotFound(format!("revision {rev} of skill {id}")))
+        })
+        .await
+    }
+
+    async fn head(&self, id: &str) -> Result<SkillHead, StoreError> {
+        let id = id.to_string();
+        self.blocking(move |db| {
+            let tx = db.begin_read().map_err(internal)?;
+            let heads = tx.open_table(HEADS).map_err(internal)?;
+            read_head(&heads, &id)?.ok_or_else(|| not_found(&id))
+        })
+        .await
+    }
+
+    async fn list(
+        &self,
+        page_size: usize,
+        page_token: Option<&str>,
+    ) -> Result<Page<SkillRecord>, StoreError> {
+        let after = match page_token {
+            None | Some("") => None,
+            Some(t) => Some(
+                t.strip_prefix("s")
+                    .and_then(unhex)
+                    .ok_or_else(|| bad_token(t))?,
+            ),
+        };
+        let page_size = page_size.max(1);
+        self.blocking(move |db| {
+            let tx = db.begin_read().map_err(internal)?;
+            let heads = tx.open_table(HEADS).map_err(internal)?;
+            let revs = tx.open_table(REVISIONS).map_err(internal)?;
+            let mut items = Vec::new();
+            let mut more = false;
+            let lower = match &after {
+                Some(a) => std::ops::Bound::Excluded(a.as_str()),
+                None => std::ops::Bound::Unbounded,
+            };
+            let range = heads
+                .range((lower, std::ops::Bound::Unbounded))
+                .map_err(internal)?;
+            for entry in range {
+                let (k, v) = entry.map_err(internal)?;
+                if items.len() == page_size {
+                    more = true;
+                    break;
+                }
+                let head: SkillHead = decode("skill head", v.value())?;
+                let rec = read_revision(&revs, k.value(), head.revision)?.ok_or_else(|| {
+                    StoreError::Internal(format!(
+                        "store is inconsistent: head of {} names missing revision {}",
+                        head.id, head.revision
+                    ))
+                })?;
+                items.push(rec);
+            }
+            let next_page_token = if more {
+                items
+                    .last()
+                    .map(|r: &SkillRecord| format!("s{}", hex(&r.id)))
+            } else {
+                None
+            };
+            Ok(Page {
+                items,
+                next_page_token,
+            })
+        })
+        .await
+    }
+
+    async fn revisions(
+        &self,
+        id: &str,
+        page_size: usize,
+        page_token: Option<&str>,
+    ) -> Result<Page<SkillRecord>, StoreError> {
+        let before: Option<u64> = match page_token {
+            None | Some("") => None,
+            Some(t) => Some(
+                t.strip_prefix("r")
+                    .and_then(|n| n.parse().ok())
+                    .ok_or_else(|| bad_token(t))?,
+            ),
+        };
+        let id = id.to_string();
+        let page_size = page_size.max(1);
+        self.blocking(move |db| {
+            let tx = db.begin_read().map_err(internal)?;
+            let heads = tx.open_table(HEADS).map_err(internal)?;
+            let head = read_head(&heads, &id)?.ok_or_else(|| not_found(&id))?;
+            let revs = tx.open_table(REVISIONS).map_err(internal)?;
+            let top = before.unwrap_or(head.revision + 1).min(head.revision + 1);
+            let mut items = Vec::new();
+            let mut rev = top;
+            while rev > 1 && items.len() < page_size {
+                rev -= 1;
+                if let Some(r) = read_revision(&revs, &id, rev)? {
+                    items.push(r);
+                }
+            }
+            let next_page_token = if rev > 1 {
+                Some(format!("r{rev}"))
+            } else {
+                None
+            };
+            Ok(Page {
+                items,
+                next_page_token,
+            })
+        })
+        .await
+    }
+
+    async fn put(
+        &self,
+        mut next: SkillRecord,
+        expected_etag: Option<&str>,
+    ) -> Result<SkillRecord, StoreError> {
+        let expected = expected_etag.map(str::to_string);
+        self.blocking(move |db| {
+            let tx = db.begin_write().map_err(internal)?;
+            {
+                let mut heads = tx.open_table(HEADS).map_err(internal)?;
+                let head = read_head(&heads, &next.id)?.ok_or_else(|| not_found(&next.id))?;
+                if let Some(e) = &expected {
+                    if *e != head.etag {
+                        return Err(StoreError::Aborted {
+                            id: next.id,
+                            expected: e.clone(),
+                            current: head.etag,
+                        });
+                    }
+                }
+                if next.revision != head.revision {
+                    return Err(StoreError::Aborted {
+                        id: next.id,
+                        expected: format!("revision {}", next.revision),
+                        current: format!("revision {} (etag {})", head.revision, head.etag),
+                    });
+                }
+                next.revision = head.revision + 1;
+                next.etag = new_etag(next.revision);
+                next.create_time_ms = head.create_time_ms;
+                next.update_time_ms = now_ms();
+                let mut revs = tx.open_table(REVISIONS).map_err(internal)?;
+                revs.insert((next.id.as_str(), next.revision), encode(&next)?.as_slice())
+                    .map_err(internal)?;
+                heads
+                    .insert(next.id.as_str(), encode(&SkillHead::of(&next))?.as_slice())
+                    .map_err(internal)?;
+            }
+            tx.commit().map_err(internal)?;
+            Ok(next)
+        })
+        .await
+    }
+
+    async fn delete(&self, id: &str, expected_etag: Option<&str>) -> Result<(), StoreError> {
+        let id = id.to_string();
+        let expected = expected_etag.map(str::to_string);
+        self.blocking(move |db| {
+            let tx = db.begin_write().map_err(internal)?;
+            {
+                let mut heads = tx.open_table(HEADS).map_err(internal)?;
+                let head = read_head(&heads, &id)?.ok_or_else(|| not_found(&id))?;
+                if let Some(e) = &expected {
+                    if *e != head.etag {
+                        return Err(StoreError::Aborted {
+                            id,
+                            expected: e.clone(),
+                            current: head.etag,
+                        });
+                    }
+                }
+                heads.remove(id.as_str()).map_err(internal)?;
+                let mut revs = tx.open_table(REVISIONS).map_err(internal)?;
+                for rev in 1..=head.revision {
+                    revs.remove((id.as_str(), rev)).map_err(internal)?;
+                }
+            }
+            tx.commit().map_err(internal)?;
+            Ok(())
+        })
+        .await
+    }
+
+    async fn ping(&self) -> Result<(), StoreError> {
+        self.blocking(|db| {
+            let tx = db.begin_read().map_err(internal)?;
+            tx.open_table(HEADS).map_err(internal)?;
+            Ok(())
+        })
+        .await
+    }
+}

@@ -89,6 +89,58 @@ pub enum StoreError {
     /// Anything else (corruption, I/O).
     #[error("store error: {0}")]
     Internal(String),
+    /// A malformed request to the store (e.g. a page token it did not issue).
+    #[error("{0}")]
+    InvalidArgument(String),
+}
+
+/// Version of the stored record encoding. Backends store it and refuse to open
+/// data written with a newer version.
+pub const SCHEMA_VERSION: u32 = 1;
+
+/// The cheap-to-read head of a skill: what the latest revision is, without its
+/// demonstrations or model. Used to resolve `skills/x` and `skills/x@alias` to
+/// a revision and to validate cached models.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SkillHead {
+    /// Skill id.
+    pub id: String,
+    /// Latest revision.
+    pub revision: u64,
+    /// Etag of the latest revision.
+    pub etag: String,
+    /// Creation time of the skill, ms since the Unix epoch (distinguishes a
+    /// deleted-and-recreated skill from the old one).
+    pub create_time_ms: i64,
+    /// Aliases of the latest revision -> revision.
+    pub aliases: std::collections::BTreeMap<String, u64>,
+}
+
+impl SkillHead {
+    /// The head of `record` (taken as the latest revision).
+    pub fn of(record: &SkillRecord) -> Self {
+        Self {
+            id: record.id.clone(),
+            revision: record.revision,
+            etag: record.etag.clone(),
+            create_time_ms: record.create_time_ms,
+            aliases: record.aliases.clone(),
+        }
+    }
+}
+
+/// A fresh etag for `revision`: `"{revision}-{random}"`, unique across skills
+/// and recreations.
+pub fn new_etag(revision: u64) -> String {
+    format!("{revision}-{}", uuid::Uuid::new_v4().simple())
+}
+
+/// Now, ms since the Unix epoch.
+pub fn now_ms() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_millis() as i64)
+        .unwrap_or(0)
 }
 
 /// One page of a listing.
@@ -101,6 +153,19 @@ pub struct Page<T> {
 }
 
 /// A skill store. Implementations are safe for many concurrent callers.
+///
+/// Semantics every backend keeps (the service and the e2e tests rely on them):
+/// - Revisions are immutable once written; revision numbers are 1, 2, 3, ...
+///   per skill; each revision has a fresh, unique etag ([`new_etag`]).
+/// - `create` refuses an existing id with [`StoreError::AlreadyExists`].
+/// - `put` and `delete` are compare-and-swap inside one transaction: they
+///   check `expected_etag` (if given) against the latest revision's etag and
+///   `next.revision` against the latest revision number, and on mismatch
+///   return [`StoreError::Aborted`] with nothing changed. So no update is lost.
+/// - A committed write survives a crash of the process (durable commit).
+/// - Unknown ids (or revisions) are [`StoreError::NotFound`] naming them.
+/// - Page tokens are opaque strings issued by the same backend; a token the
+///   backend cannot parse is [`StoreError::InvalidArgument`].
 #[async_trait]
 pub trait SkillStore: Send + Sync + 'static {
     /// Creates revision 1 of a new skill. `record.revision`/`etag`/times are set by the store.
@@ -120,4 +185,10 @@ pub trait SkillStore: Send + Sync + 'static {
     async fn delete(&self, id: &str, expected_etag: Option<&str>) -> Result<(), StoreError>;
     /// Whether the backend is reachable now (health checks).
     async fn ping(&self) -> Result<(), StoreError>;
+    /// The head of a skill (latest revision number, etag, aliases), without
+    /// reading demonstrations or the model. The default reads the latest
+    /// record; backends should override it with a cheap lookup.
+    async fn head(&self, id: &str) -> Result<SkillHead, StoreError> {
+        self.get(id, None).await.map(|r| SkillHead::of(&r))
+    }
 }

@@ -1,0 +1,568 @@
+//! The one module where protobuf (`lfd_proto::v1`) meets domain types. Every
+//! conversion from the wire validates what the domain types cannot express
+//! (enum values, oneofs, ranges of optional fields) and applies the documented
+//! defaults (0 / unset = default).
+use lfd_learn::{AlignConfig, ComponentChoice, Criterion, TrainConfig, TrainEvent, TrainedModel};
+use lfd_plan::{Method, Obstacle, ReproduceParams, Reproduction, Shape, Waypoint};
+use lfd_proto::v1 as pb;
+use lfd_store::{RobotBinding, SkillRecord};
+
+use crate::EngineError;
+use crate::engine::{
+    self, DemoChunk, NewSkill, ReproduceOutcome, SampleSpace, SkillState, TrainProgress,
+    UploadOutcome,
+};
+use crate::names::skill_name;
+
+fn invalid(m: impl Into<String>) -> EngineError {
+    EngineError::InvalidArgument(m.into())
+}
+
+/// Milliseconds since the epoch -> protobuf timestamp.
+pub fn timestamp(ms: i64) -> prost_types::Timestamp {
+    prost_types::Timestamp {
+        seconds: ms.div_euclid(1000),
+        nanos: (ms.rem_euclid(1000) * 1_000_000) as i32,
+    }
+}
+
+/// Robot binding from the wire.
+pub fn robot_from_pb(r: Option<pb::RobotBinding>) -> Result<Option<RobotBinding>, EngineError> {
+    let Some(r) = r else { return Ok(None) };
+    let table = match r.table {
+        None => None,
+        Some(t) => {
+            if t.origin.len() != 3 {
+                return Err(invalid(format!(
+                    "robot.table.origin needs 3 numbers (x, y, z in metres), got {}",
+                    t.origin.len()
+                )));
+            }
+            Some(([t.origin[0], t.origin[1], t.origin[2]], t.yaw))
+        }
+    };
+    let tip_frame = if r.tip_frame.is_empty() {
+        "right_hand".to_string()
+    } else {
+        r.tip_frame
+    };
+    Ok(Some(RobotBinding {
+        model: r.model,
+        urdf: r.urdf,
+        tip_frame,
+        table,
+    }))
+}
+
+/// Robot binding to the wire.
+pub fn robot_to_pb(r: &RobotBinding) -> pb::RobotBinding {
+    pb::RobotBinding {
+        model: r.model.clone(),
+        urdf: r.urdf.clone(),
+        tip_frame: r.tip_frame.clone(),
+        table: r.table.map(|(o, yaw)| pb::TableFrame {
+            origin: o.to_vec(),
+            yaw,
+        }),
+    }
+}
+
+/// CreateSkill request -> new skill.
+pub fn new_skill_from_pb(req: pb::CreateSkillRequest) -> Result<NewSkill, EngineError> {
+    let skill = req.skill.unwrap_or_default();
+    let id = if req.skill_id.is_empty() {
+        skill.name.clone()
+    } else {
+        req.skill_id
+    };
+    if skill.dimension < 0 {
+        return Err(invalid(format!(
+            "skill.dimension must be 2 or 3, got {}",
+            skill.dimension
+        )));
+    }
+    Ok(NewSkill {
+        id,
+        description: skill.description,
+        dimension: skill.dimension as usize,
+        robot: robot_from_pb(skill.robot)?,
+    })
+}
+
+fn criterion_to_pb(c: Option<Criterion>) -> i32 {
+    match c {
+        None => pb::Criterion::Unspecified as i32,
+        Some(Criterion::Bic) => pb::Criterion::Bic as i32,
+        Some(Criterion::Aic) => pb::Criterion::Aic as i32,
+    }
+}
+
+/// Criterion score to the wire.
+pub fn score_to_pb(s: &lfd_learn::CriterionScore) -> pb::CriterionScore {
+    pb::CriterionScore {
+        components: s.components as i32,
+        log_likelihood: s.log_likelihood,
+        bic: s.bic,
+        aic: s.aic,
+        iterations: s.iterations as i32,
+        converged: s.converged,
+    }
+}
+
+/// Model parameters to the wire (covariances row-major).
+pub fn model_to_pb(m: &TrainedModel) -> pb::Model {
+    pb::Model {
+        dimension: m.dim as i32,
+        duration: m.duration,
+        components: m
+            .gmm
+            .components()
+            .iter()
+            .map(|c| {
+                let n = c.covariance.nrows();
+                let mut cov = Vec::with_capacity(n * n);
+                for r in 0..n {
+                    for k in 0..c.covariance.ncols() {
+                        cov.push(c.covariance[(r, k)]);
+                    }
+                }
+                pb::Component {
+                    weight: c.weight,
+                    mean: c.mean.iter().copied().collect(),
+                    covariance: cov,
+                }
+            })
+            .collect(),
+        start: m.start.clone(),
+        goal: m.goal.clone(),
+    }
+}
+
+fn report_to_pb(m: &TrainedModel, train_seconds: f64) -> pb::TrainingReport {
+    let r = &m.report;
+    pb::TrainingReport {
+        components: r.components as i32,
+        criterion: criterion_to_pb(r.criterion),
+        scores: r.table.iter().map(score_to_pb).collect(),
+        log_likelihood: r.log_likelihood,
+        mean_log_likelihood: r.mean_log_likelihood,
+        iterations: r.iterations as i32,
+        converged: r.converged,
+        seed: r.seed,
+        demonstration_ids: r.demonstration_ids.clone(),
+        samples: r.samples as i32,
+        effective_samples: r.effective_samples,
+        train_seconds,
+    }
+}
+
+/// A skill record to the wire. `full`: include demonstration summaries and
+/// model parameters (GetSkill and writes); listings leave them out.
+pub fn skill_to_pb(r: &SkillRecord, full: bool) -> pb::Skill {
+    let state = match engine::state_of(r) {
+        SkillState::Empty => pb::SkillState::Empty,
+        SkillState::Untrained => pb::SkillState::Untrained,
+        SkillState::Trained => pb::SkillState::Trained,
+    };
+    pb::Skill {
+        name: skill_name(&r.id),
+        description: r.description.clone(),
+        dimension: r.dimension as i32,
+        revision: r.revision,
+        etag: r.etag.clone(),
+        create_time: Some(timestamp(r.create_time_ms)),
+        update_time: Some(timestamp(r.update_time_ms)),
+        state: state as i32,
+        demonstrations: if full {
+            r.demonstrations
+                .iter()
+                .map(|d| pb::DemonstrationSummary {
+                    id: d.demo.id().to_string(),
+                    samples: d.demo.len() as i32,
+                    duration: d.demo.duration(),
+                    space: if d.joint_space {
+                        pb::SampleSpace::Joint
+                    } else {
+                        pb::SampleSpace::Task
+                    } as i32,
+                })
+                .collect()
+        } else {
+            vec![]
+        },
+        model: if full {
+            r.model.as_ref().map(model_to_pb)
+        } else {
+            None
+        },
+        training_report: r.model.as_ref().map(|m| report_to_pb(m, r.train_seconds)),
+        robot: r.robot.as_ref().map(robot_to_pb),
+        aliases: r.aliases.iter().map(|(k, v)| (k.clone(), *v)).collect(),
+    }
+}
+
+/// Upload chunk from the wire.
+pub fn chunk_from_pb(c: pb::DemonstrationChunk) -> Result<DemoChunk, EngineError> {
+    let space = match pb::SampleSpace::try_from(c.space) {
+        Ok(pb::SampleSpace::Unspecified | pb::SampleSpace::Task) => SampleSpace::Task,
+        Ok(pb::SampleSpace::Joint) => SampleSpace::Joint,
+        Err(_) => {
+            return Err(invalid(format!(
+                "demonstration {}: unknown sample space {}; use SAMPLE_SPACE_TASK or SAMPLE_SPACE_JOINT",
+                c.demonstration_id, c.space
+            )));
+        }
+    };
+    Ok(DemoChunk {
+        demonstration_id: c.demonstration_id,
+        space,
+        joint_names: c.joint_names,
+        samples: c.samples.into_iter().map(|s| (s.t, s.values)).collect(),
+    })
+}
+
+/// Upload outcome to the wire.
+pub fn upload_to_pb(o: &UploadOutcome) -> pb::UploadDemonstrationsResponse {
+    pb::UploadDemonstrationsResponse {
+        skill: Some(skill_to_pb(&o.record, true)),
+        demonstrations_received: o.demonstrations_received as i32,
+        samples_received: o.samples_received as i64,
+    }
+}
+
+fn criterion_from_pb(v: i32) -> Result<Criterion, EngineError> {
+    match pb::Criterion::try_from(v) {
+        Ok(pb::Criterion::Unspecified | pb::Criterion::Bic) => Ok(Criterion::Bic),
+        Ok(pb::Criterion::Aic) => Ok(Criterion::Aic),
+        Err(_) => Err(invalid(format!(
+            "unknown criterion {v}; use CRITERION_BIC or CRITERION_AIC"
+        ))),
+    }
+}
+
+fn nonneg(name: &str, v: i32) -> Result<usize, EngineError> {
+    usize::try_from(v).map_err(|_| invalid(format!("{name} must be >= 0, got {v}")))
+}
+
+/// Training options from the wire (0 / unset = the documented default).
+pub fn train_config_from_pb(c: Option<pb::TrainingConfig>) -> Result<TrainConfig, EngineError> {
+    let d = TrainConfig::default();
+    let Some(c) = c else { return Ok(d) };
+    let components = match c.components {
+        None => d.components,
+        Some(pb::training_config::Components::FixedComponents(k)) => {
+            if k < 1 {
+                return Err(invalid(format!("fixed_components must be >= 1, got {k}")));
+            }
+            ComponentChoice::Fixed(k as usize)
+        }
+        Some(pb::training_config::Components::Selection(s)) => {
+            let min = nonneg("selection.min_components", s.min_components)?;
+            let max = nonneg("selection.max_components", s.max_components)?;
+            ComponentChoice::Select {
+                criterion: criterion_from_pb(s.criterion)?,
+                min: if min == 0 { 1 } else { min },
+                max: if max == 0 { 10 } else { max },
+            }
+        }
+    };
+    let or = |v: usize, dflt: usize| if v == 0 { dflt } else { v };
+    let orf = |v: f64, dflt: f64| if v == 0.0 { dflt } else { v };
+    Ok(TrainConfig {
+        components,
+        align: AlignConfig {
+            resample_points: or(
+                nonneg("resample_points", c.resample_points)?,
+                d.align.resample_points,
+            ),
+            window: orf(c.dtw_window, d.align.window),
+        },
+        max_iter: or(nonneg("max_iterations", c.max_iterations)?, d.max_iter),
+        tolerance: orf(c.tolerance, d.tolerance),
+        reg_covar: orf(c.regularization, d.reg_covar),
+        restarts: or(nonneg("restarts", c.restarts)?, d.restarts),
+        seed: c.seed,
+    })
+}
+
+/// Turns training progress into wire messages with an overall fraction.
+#[derive(Debug, Clone)]
+pub struct ProgressTracker {
+    candidates: usize,
+    first_k: usize,
+    max_iter: usize,
+    done: usize,
+}
+
+impl ProgressTracker {
+    /// A tracker for a run with `config`.
+    pub fn new(config: &TrainConfig) -> Self {
+        let (first_k, candidates) = match &config.components {
+            ComponentChoice::Fixed(k) => (*k, 1),
+            ComponentChoice::Select { min, max, .. } => (*min, max.saturating_sub(*min) + 1),
+        };
+        Self {
+            candidates: candidates.max(1),
+            first_k,
+            max_iter: config.max_iter.max(1),
+            done: 0,
+        }
+    }
+
+    /// The wire message of one progress event.
+    pub fn message(&mut self, p: &TrainProgress) -> pb::TrainingProgress {
+        let n = self.candidates as f64;
+        match p {
+            TrainProgress::Learn(TrainEvent::Aligned { rows }) => pb::TrainingProgress {
+                stage: pb::TrainingStage::Alignment as i32,
+                fraction: 0.0,
+                message: format!("aligned demonstrations: {rows} samples"),
+                ..Default::default()
+            },
+            TrainProgress::Learn(TrainEvent::EmIteration {
+                components,
+                iteration,
+                mean_log_likelihood,
+            }) => {
+                let within = (*iteration as f64 / self.max_iter as f64).min(1.0);
+                let idx = components
+                    .saturating_sub(self.first_k)
+                    .min(self.candidates - 1);
+                let done = self.done.max(idx) as f64;
+                pb::TrainingProgress {
+                    stage: pb::TrainingStage::Em as i32,
+                    components: *components as i32,
+                    iteration: *iteration as i32,
+                    mean_log_likelihood: *mean_log_likelihood,
+                    fraction: ((done + within) / n).min(0.99),
+                    message: format!(
+                        "EM K={components} iteration {iteration}: mean log-likelihood {mean_log_likelihood:.4}"
+                    ),
+                    score: None,
+                }
+            }
+            TrainProgress::Learn(TrainEvent::CandidateDone(s)) => {
+                self.done += 1;
+                pb::TrainingProgress {
+                    stage: pb::TrainingStage::CandidateDone as i32,
+                    components: s.components as i32,
+                    iteration: s.iterations as i32,
+                    mean_log_likelihood: 0.0,
+                    fraction: (self.done as f64 / n).min(0.99),
+                    message: format!(
+                        "K={} done: log-likelihood {:.3}, BIC {:.3}, AIC {:.3}",
+                        s.components, s.log_likelihood, s.bic, s.aic
+                    ),
+                    score: Some(score_to_pb(s)),
+                }
+            }
+            TrainProgress::Storing => pb::TrainingProgress {
+                stage: pb::TrainingStage::Storing as i32,
+                fraction: 0.99,
+                message: "storing the model".into(),
+                ..Default::default()
+            },
+        }
+    }
+}
+
+fn point(what: &str, v: Vec<f64>) -> Result<Vec<f64>, EngineError> {
+    if v.is_empty() {
+        return Err(invalid(format!("{what} is missing")));
+    }
+    Ok(v)
+}
+
+/// Obstacle `index` from the wire (empty id -> `obstacle-{index}`).
+pub fn obstacle_from_pb(index: usize, o: pb::Obstacle) -> Result<Obstacle, EngineError> {
+    let id = if o.id.is_empty() {
+        format!("obstacle-{index}")
+    } else {
+        o.id
+    };
+    let shape = match o.shape {
+        None => {
+            return Err(invalid(format!(
+                "obstacle {id}: no shape; set one of sphere, box, capsule, convex_hull"
+            )));
+        }
+        Some(pb::obstacle::Shape::Sphere(s)) => Shape::Sphere {
+            center: point(&format!("obstacle {id}: sphere.center"), s.center)?,
+            radius: s.radius,
+        },
+        Some(pb::obstacle::Shape::Box(b)) => Shape::Box {
+            center: point(&format!("obstacle {id}: box.center"), b.center)?,
+            half_extents: point(&format!("obstacle {id}: box.half_extents"), b.half_extents)?,
+            yaw: b.yaw,
+            orientation: match b.orientation.len() {
+                0 => None,
+                4 => Some([
+                    b.orientation[0],
+                    b.orientation[1],
+                    b.orientation[2],
+                    b.orientation[3],
+                ]),
+                n => {
+                    return Err(invalid(format!(
+                        "obstacle {id}: box.orientation needs 4 numbers (x, y, z, w) or none, got {n}"
+                    )));
+                }
+            },
+        },
+        Some(pb::obstacle::Shape::Capsule(c)) => Shape::Capsule {
+            a: point(&format!("obstacle {id}: capsule.a"), c.a)?,
+            b: point(&format!("obstacle {id}: capsule.b"), c.b)?,
+            radius: c.radius,
+        },
+        Some(pb::obstacle::Shape::ConvexHull(h)) => {
+            // The dimension is not known here: the flat list travels as one
+            // "point" and the engine splits it once it knows the skill's D.
+            Shape::ConvexHull {
+                points: vec![h.points],
+            }
+        }
+    };
+    Ok(Obstacle { id, shape })
+}
+
+/// Reproduce request from the wire, with the documented defaults.
+pub fn reproduce_from_pb(r: pb::ReproduceRequest) -> Result<engine::ReproduceRequest, EngineError> {
+    let d = ReproduceParams::default();
+    let method = match pb::PlanningMethod::try_from(r.method) {
+        Ok(pb::PlanningMethod::Unspecified | pb::PlanningMethod::Adaptive) => Method::Adaptive,
+        Ok(pb::PlanningMethod::PaperEq27) => Method::PaperEq27,
+        Ok(pb::PlanningMethod::ClassicApf) => Method::ClassicApf,
+        Ok(pb::PlanningMethod::None) => Method::None,
+        Err(_) => return Err(invalid(format!("unknown planning method {}", r.method))),
+    };
+    if r.steps < 0 {
+        return Err(invalid(format!(
+            "steps must be 2..=10000 (0 = 200), got {}",
+            r.steps
+        )));
+    }
+    let obstacles = r
+        .obstacles
+        .into_iter()
+        .enumerate()
+        .map(|(i, o)| obstacle_from_pb(i, o))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(engine::ReproduceRequest {
+        name: r.name,
+        revision: r.revision,
+        params: ReproduceParams {
+            start: (!r.start.is_empty()).then_some(r.start),
+            goal: (!r.goal.is_empty()).then_some(r.goal),
+            obstacles,
+            tool_radius: if r.tool_radius == 0.0 {
+                d.tool_radius
+            } else {
+                r.tool_radius
+            },
+            margin: if r.margin == 0.0 { d.margin } else { r.margin },
+            steps: if r.steps == 0 {
+                d.steps
+            } else {
+                r.steps as usize
+            },
+            method,
+            confidence: if r.confidence == 0.0 {
+                d.confidence
+            } else {
+                r.confidence
+            },
+        },
+        whole_arm: r.whole_arm,
+    })
+}
+
+fn waypoints(w: &[Waypoint]) -> Vec<pb::Waypoint> {
+    w.iter()
+        .map(|p| pb::Waypoint {
+            t: p.t,
+            position: p.position.clone(),
+        })
+        .collect()
+}
+
+/// Reproduction to the wire.
+pub fn reproduction_to_pb(o: &ReproduceOutcome) -> pb::ReproduceResponse {
+    let Reproduction {
+        trajectory,
+        reference,
+        verification: v,
+    } = &o.reproduction;
+    pb::ReproduceResponse {
+        trajectory: waypoints(trajectory),
+        reference: waypoints(reference),
+        verification: Some(pb::Verification {
+            success: v.success,
+            min_clearance: v.min_clearance,
+            goal_error: v.goal_error,
+            max_deviation: v.max_deviation,
+            rms_deviation: v.rms_deviation,
+            adjusted_components: v.adjusted_components.iter().map(|&i| i as i32).collect(),
+            reason: v.reason.clone().unwrap_or_default(),
+            clearances: v
+                .clearances
+                .iter()
+                .map(|c| pb::ObstacleClearance {
+                    obstacle_id: c.obstacle_id.clone(),
+                    clearance: c.clearance,
+                    link: String::new(),
+                })
+                .collect(),
+            arm_min_clearance: None,
+            worst_link: String::new(),
+        }),
+        timing: Some(pb::Timing {
+            train_s: o.train_seconds,
+            reproduce_s: o.reproduce_seconds,
+        }),
+        revision: o.revision,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn timestamps_split_ms() {
+        let t = timestamp(1_500);
+        assert_eq!((t.seconds, t.nanos), (1, 500_000_000));
+        let t = timestamp(-1);
+        assert_eq!((t.seconds, t.nanos), (-1, 999_000_000));
+    }
+
+    #[test]
+    fn train_defaults_apply() {
+        let c = train_config_from_pb(Some(pb::TrainingConfig::default())).unwrap();
+        assert_eq!(c, TrainConfig::default());
+        let c = train_config_from_pb(Some(pb::TrainingConfig {
+            components: Some(pb::training_config::Components::FixedComponents(0)),
+            ..Default::default()
+        }));
+        assert!(matches!(c, Err(EngineError::InvalidArgument(_))));
+    }
+
+    #[test]
+    fn obstacles_need_a_shape_and_hulls_split() {
+        assert!(obstacle_from_pb(0, pb::Obstacle::default()).is_err());
+        let mut o = vec![
+            obstacle_from_pb(
+                3,
+                pb::Obstacle {
+                    id: String::new(),
+                    shape: Some(pb::obstacle::Shape::ConvexHull(pb::ConvexHull {
+                        points: vec![0.0, 0.0, 1.0, 0.0, 0.0, 1.0],
+                    })),
+                },
+            )
+            .unwrap(),
+        ];
+        assert_eq!(o[0].id, "obstacle-3");
+        crate::engine::split_flat_hulls(&mut o, 2).unwrap();
+        assert!(matches!(&o[0].shape, Shape::ConvexHull { points } if points.len() == 3));
+    }
+}

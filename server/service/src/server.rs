@@ -1,0 +1,253 @@
+//! Serving: configuration, the store behind `--store`, binding, health and
+//! reflection, graceful shutdown.
+use std::future::Future;
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::Duration;
+
+use lfd_proto::v1::skill_service_server::SkillServiceServer;
+use lfd_store::SkillStore;
+use tokio::net::TcpListener;
+use tokio::sync::oneshot;
+use tokio::task::JoinHandle;
+
+use crate::grpc::SkillServiceImpl;
+use crate::{Engine, Limits};
+
+/// Default `--listen` address.
+pub const DEFAULT_LISTEN: &str = "127.0.0.1:50051";
+/// Default `--store`: an embedded redb file in the working directory.
+pub const DEFAULT_STORE: &str = "skills.redb";
+
+/// Server configuration.
+#[derive(Debug, Clone)]
+pub struct ServerConfig {
+    /// Address to bind (port 0 picks a free port; see [`ServerHandle::addr`]).
+    pub listen: SocketAddr,
+    /// Limits of the engine and the transport.
+    pub limits: Limits,
+    /// How often the health service pings the store.
+    pub health_interval: Duration,
+}
+
+impl Default for ServerConfig {
+    fn default() -> Self {
+        Self {
+            listen: DEFAULT_LISTEN.parse().expect("valid default address"),
+            limits: Limits::default(),
+            health_interval: Duration::from_secs(5),
+        }
+    }
+}
+
+impl ServerConfig {
+    /// The defaults, on `127.0.0.1:0` (a free port; for tests and in-process use).
+    pub fn ephemeral() -> Self {
+        Self {
+            listen: "127.0.0.1:0".parse().expect("valid address"),
+            ..Self::default()
+        }
+    }
+}
+
+/// Errors of serving.
+#[derive(Debug, thiserror::Error)]
+pub enum ServeError {
+    /// The address could not be bound.
+    #[error(
+        "cannot listen on {addr}: {source}; pick another --listen address or stop the process using it"
+    )]
+    Bind {
+        /// Address.
+        addr: SocketAddr,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// The store could not be opened.
+    #[error("{0}")]
+    Store(String),
+    /// The transport failed.
+    #[error("gRPC transport error: {0}")]
+    Transport(#[from] tonic::transport::Error),
+    /// Reflection setup failed.
+    #[error("reflection setup failed: {0}")]
+    Reflection(String),
+}
+
+/// Opens the store named by `--store`: a `postgres://` / `postgresql://` URL
+/// selects PostgreSQL, anything else is the path of an embedded redb file.
+pub async fn open_store(spec: &str) -> Result<Arc<dyn SkillStore>, ServeError> {
+    if spec.starts_with("postgres://") || spec.starts_with("postgresql://") {
+        return open_postgres(spec).await;
+    }
+    let path = spec.strip_prefix("redb://").unwrap_or(spec).to_string();
+    let store = tokio::task::spawn_blocking(move || lfd_store::embedded::EmbeddedStore::open(path))
+        .await
+        .map_err(|e| ServeError::Store(e.to_string()))?
+        .map_err(|e| ServeError::Store(e.to_string()))?;
+    Ok(Arc::new(store))
+}
+
+async fn open_postgres(url: &str) -> Result<Arc<dyn SkillStore>, ServeError> {
+    // HOOK(helper G): `lfd_store::postgres::PostgresStore::connect(url)`.
+    let _ = url;
+    Err(ServeError::Store(
+        "PostgreSQL store is not available in this build; use an embedded store path for --store"
+            .into(),
+    ))
+}
+
+/// A server running in the background.
+#[derive(Debug)]
+pub struct ServerHandle {
+    addr: SocketAddr,
+    shutdown: Option<oneshot::Sender<()>>,
+    task: JoinHandle<Result<(), ServeError>>,
+}
+
+impl ServerHandle {
+    /// The bound address.
+    pub fn addr(&self) -> SocketAddr {
+        self.addr
+    }
+    /// `http://ADDR`, for clients.
+    pub fn url(&self) -> String {
+        format!("http://{}", self.addr)
+    }
+    /// Stops accepting, lets in-flight requests finish, and waits.
+    pub async fn shutdown(mut self) -> Result<(), ServeError> {
+        if let Some(tx) = self.shutdown.take() {
+            let _ = tx.send(());
+        }
+        (&mut self.task)
+            .await
+            .map_err(|e| ServeError::Store(format!("server task failed: {e}")))?
+    }
+}
+
+impl Drop for ServerHandle {
+    fn drop(&mut self) {
+        if let Some(tx) = self.shutdown.take() {
+            let _ = tx.send(());
+        }
+    }
+}
+
+/// Binds `config.listen` and serves in a background task until
+/// [`ServerHandle::shutdown`] (or the handle is dropped).
+pub async fn spawn(
+    config: ServerConfig,
+    store: Arc<dyn SkillStore>,
+) -> Result<ServerHandle, ServeError> {
+    let listener = TcpListener::bind(config.listen)
+        .await
+        .map_err(|source| ServeError::Bind {
+            addr: config.listen,
+            source,
+        })?;
+    let addr = listener.local_addr().map_err(|source| ServeError::Bind {
+        addr: config.listen,
+        source,
+    })?;
+    let (tx, rx) = oneshot::channel::<()>();
+    let task = tokio::spawn(serve_listener(listener, config, store, async move {
+        let _ = rx.await;
+    }));
+    Ok(ServerHandle {
+        addr,
+        shutdown: Some(tx),
+        task,
+    })
+}
+
+/// Binds `config.listen` and serves until `shutdown` completes, then lets
+/// in-flight requests finish.
+pub async fn serve(
+    config: ServerConfig,
+    store: Arc<dyn SkillStore>,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<(), ServeError> {
+    let listener = TcpListener::bind(config.listen)
+        .await
+        .map_err(|source| ServeError::Bind {
+            addr: config.listen,
+            source,
+        })?;
+    serve_listener(listener, config, store, shutdown).await
+}
+
+/// Serves on an already bound listener (see [`serve`]).
+pub async fn serve_listener(
+    listener: TcpListener,
+    config: ServerConfig,
+    store: Arc<dyn SkillStore>,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<(), ServeError> {
+    let addr = listener.local_addr().ok();
+    let engine = Engine::new(store.clone(), config.limits.clone());
+    let max = config.limits.max_message_bytes;
+    let skills = SkillServiceServer::new(SkillServiceImpl::new(engine))
+        .max_decoding_message_size(max)
+        .max_encoding_message_size(usize::MAX);
+
+    let (reporter, health) = tonic_health::server::health_reporter();
+    let reflection = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(lfd_proto::FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1()
+        .map_err(|e| ServeError::Reflection(e.to_string()))?;
+
+    // Health: SERVING while the store answers pings, NOT_SERVING otherwise.
+    let (stop_health, mut health_stopped) = oneshot::channel::<()>();
+    let interval = config.health_interval;
+    let health_task = tokio::spawn(async move {
+        let mut last: Option<bool> = None;
+        loop {
+            let ok = store.ping().await.is_ok();
+            if last != Some(ok) {
+                let status = if ok {
+                    tonic_health::ServingStatus::Serving
+                } else {
+                    tonic_health::ServingStatus::NotServing
+                };
+                reporter.set_service_status("", status).await;
+                reporter
+                    .set_service_status("lfd.v1.SkillService", status)
+                    .await;
+                if ok {
+                    tracing::info!("store reachable: health SERVING");
+                } else {
+                    tracing::warn!("store ping failed: health NOT_SERVING");
+                }
+                last = Some(ok);
+            }
+            tokio::select! {
+                _ = tokio::time::sleep(interval) => {}
+                _ = &mut health_stopped => break,
+            }
+        }
+    });
+
+    let incoming = tokio_stream::wrappers::TcpListenerStream::new(listener);
+    let builder = tonic::transport::Server::builder();
+    // ------------------------------------------------------------------
+    // HOOK(helper G, fleet): TLS and authentication are applied here:
+    //   let builder = builder.tls_config(tls)?;          // optional TLS
+    //   let builder = builder.layer(auth_layer);        // optional tower layer
+    // ------------------------------------------------------------------
+    let mut builder = builder;
+    let router = builder
+        .add_service(health)
+        .add_service(reflection)
+        .add_service(skills);
+    if let Some(a) = addr {
+        tracing::info!(%a, "lfd-server listening");
+    }
+    let result = router
+        .serve_with_incoming_shutdown(incoming, shutdown)
+        .await;
+    let _ = stop_health.send(());
+    let _ = health_task.await;
+    tracing::info!("lfd-server stopped");
+    result.map_err(ServeError::from)
+}
