@@ -1,2 +1,424 @@
-//! `sawyer-bridge`.
-fn main() {}
+//! `sawyer-bridge`: asks the skill service for a reproduction, turns it into a
+//! Sawyer joint trajectory (IK with the tool pointing down, velocity- and
+//! acceleration-limited timing, FK tracking check) and prints it (`--dry-run`)
+//! or executes it over ROS 1 (CONTRACTS §5).
+#![warn(missing_docs)]
+
+mod msgs;
+mod plan;
+mod ros;
+
+use std::path::PathBuf;
+
+use anyhow::{Context, anyhow, bail};
+use clap::{Parser, ValueEnum};
+use lfd_kinematics::Chain;
+use lfd_proto::v1 as pb;
+use serde_json::Value;
+
+/// How the trajectory is executed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Mode {
+    /// control_msgs/FollowJointTrajectory action of the Intera trajectory server.
+    Action,
+    /// intera_core_msgs/JointCommand stream at 100 Hz.
+    Stream,
+}
+
+/// Command line (CONTRACTS §5).
+#[derive(Debug, Parser)]
+#[command(
+    name = "sawyer-bridge",
+    version,
+    about = "Executes a learned skill on a Rethink Sawyer over ROS 1"
+)]
+pub struct Args {
+    /// Skill service URL.
+    #[arg(long, env = "LFD_SERVER", default_value = "http://127.0.0.1:50051")]
+    pub server: String,
+    /// Skill name (`NAME`, `skills/NAME` or `skills/NAME@alias`).
+    #[arg(long, required_unless_present = "reproduction")]
+    pub skill: Option<String>,
+    /// Offline: read the reproduction from a JSON file (`{"trajectory": [{"t": s, "position": [..]}, ..]}`,
+    /// the ReproduceResponse JSON) instead of calling the service.
+    #[arg(long, conflicts_with = "skill")]
+    pub reproduction: Option<PathBuf>,
+    /// Skill revision (0 = latest).
+    #[arg(long, default_value_t = 0)]
+    pub revision: u64,
+    /// Start in the skill's task frame, comma-separated (default: the skill's mean start).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub start: Vec<f64>,
+    /// Goal in the skill's task frame, comma-separated (default: the skill's mean goal).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub goal: Vec<f64>,
+    /// Obstacles: a JSON array of scenario-style obstacles, or an object with "obstacles".
+    #[arg(long)]
+    pub obstacles: Option<PathBuf>,
+    /// Tool radius, metres (0 = the service's default).
+    #[arg(long, default_value_t = 0.0)]
+    pub tool_radius: f64,
+    /// Number of waypoints (0 = the service's default, 200).
+    #[arg(long, default_value_t = 0)]
+    pub steps: i32,
+    /// Robot URDF (default: the built-in Sawyer model).
+    #[arg(long)]
+    pub urdf: Option<PathBuf>,
+    /// Base link.
+    #[arg(long, default_value = "base")]
+    pub base_frame: String,
+    /// Tool link.
+    #[arg(long, default_value = "right_hand")]
+    pub tip_frame: String,
+    /// 2-D skills: task frame in the base frame, `x,y,z,yaw` (default: the skill's binding).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub table: Vec<f64>,
+    /// Fraction of the joint velocity limits to use.
+    #[arg(long, default_value_t = 0.3)]
+    pub speed_ratio: f64,
+    /// Acceleration limit as a multiple of the (scaled) velocity limit, 1/s.
+    #[arg(long, default_value_t = 2.0)]
+    pub accel_ratio: f64,
+    /// Constrain only the tool axis (pointing down); rotation about it is free.
+    #[arg(long)]
+    pub free_yaw: bool,
+    /// Print the trajectory instead of moving the robot.
+    #[arg(long)]
+    pub dry_run: bool,
+    /// Machine-readable output.
+    #[arg(long)]
+    pub json: bool,
+    /// ROS master.
+    #[arg(long, env = "ROS_MASTER_URI")]
+    pub ros_master: Option<String>,
+    /// Execution mode.
+    #[arg(long, value_enum, default_value_t = Mode::Action)]
+    pub mode: Mode,
+    /// Live: largest joint deviation from the commanded trajectory before stopping, rad.
+    #[arg(long, default_value_t = 0.15)]
+    pub joint_tolerance: f64,
+}
+
+fn vec3(v: &Value, key: &str, ctx: &str) -> anyhow::Result<Vec<f64>> {
+    let a = v
+        .get(key)
+        .and_then(Value::as_array)
+        .ok_or_else(|| anyhow!("{ctx}: missing array {key:?}"))?;
+    a.iter()
+        .map(|x| {
+            x.as_f64()
+                .ok_or_else(|| anyhow!("{ctx}: {key:?} must hold numbers"))
+        })
+        .collect()
+}
+
+/// Parses scenario-style obstacles (CONTRACTS §1) into the proto form.
+pub fn parse_obstacles(text: &str, file: &str) -> anyhow::Result<Vec<pb::Obstacle>> {
+    let v: Value = serde_json::from_str(text).with_context(|| format!("{file}: not JSON"))?;
+    let list = match &v {
+        Value::Array(a) => a.clone(),
+        Value::Object(o) => match o.get("obstacles") {
+            Some(Value::Array(a)) => a.clone(),
+            _ => bail!(
+                "{file}: expected an array of obstacles or an object with an \"obstacles\" array"
+            ),
+        },
+        _ => bail!("{file}: expected an array of obstacles"),
+    };
+    let mut out = Vec::new();
+    for (i, o) in list.iter().enumerate() {
+        let id = o
+            .get("id")
+            .and_then(Value::as_str)
+            .map(str::to_string)
+            .unwrap_or_else(|| format!("o{i}"));
+        let ctx = format!("{file}: obstacle {id}");
+        let shape = if let Some(s) = o.get("sphere") {
+            pb::obstacle::Shape::Sphere(pb::Sphere {
+                center: vec3(s, "center", &ctx)?,
+                radius: s
+                    .get("radius")
+                    .and_then(Value::as_f64)
+                    .ok_or_else(|| anyhow!("{ctx}: sphere needs radius"))?,
+            })
+        } else if let Some(b) = o.get("box") {
+            pb::obstacle::Shape::Box(pb::Box {
+                center: vec3(b, "center", &ctx)?,
+                half_extents: vec3(b, "half_extents", &ctx)?,
+                yaw: b.get("yaw").and_then(Value::as_f64).unwrap_or(0.0),
+                orientation: if b.get("orientation").is_some() {
+                    vec3(b, "orientation", &ctx)?
+                } else {
+                    vec![]
+                },
+            })
+        } else if let Some(c) = o.get("capsule") {
+            pb::obstacle::Shape::Capsule(pb::Capsule {
+                a: vec3(c, "a", &ctx)?,
+                b: vec3(c, "b", &ctx)?,
+                radius: c
+                    .get("radius")
+                    .and_then(Value::as_f64)
+                    .ok_or_else(|| anyhow!("{ctx}: capsule needs radius"))?,
+            })
+        } else if let Some(h) = o.get("convex_hull") {
+            let pts = h
+                .get("points")
+                .and_then(Value::as_array)
+                .ok_or_else(|| anyhow!("{ctx}: convex_hull needs points"))?;
+            let mut flat = Vec::new();
+            for p in pts {
+                for x in p
+                    .as_array()
+                    .ok_or_else(|| anyhow!("{ctx}: points are arrays"))?
+                {
+                    flat.push(
+                        x.as_f64()
+                            .ok_or_else(|| anyhow!("{ctx}: points hold numbers"))?,
+                    );
+                }
+            }
+            pb::obstacle::Shape::ConvexHull(pb::ConvexHull { points: flat })
+        } else {
+            bail!("{ctx}: needs one of sphere, box, capsule, convex_hull");
+        };
+        out.push(pb::Obstacle {
+            id,
+            shape: Some(shape),
+        });
+    }
+    Ok(out)
+}
+
+/// What the service returned, ready for planning.
+struct Reproduction {
+    times: Vec<f64>,
+    positions: Vec<Vec<f64>>,
+    table: Option<plan::Table>,
+}
+
+fn table_arg(args: &Args) -> anyhow::Result<Option<plan::Table>> {
+    if args.table.is_empty() {
+        return Ok(None);
+    }
+    if args.table.len() != 4 {
+        bail!(
+            "--table takes x,y,z,yaw (4 numbers), got {}",
+            args.table.len()
+        );
+    }
+    Ok(Some(plan::Table {
+        origin: [args.table[0], args.table[1], args.table[2]],
+        yaw: args.table[3],
+    }))
+}
+
+fn reproduction_file(path: &std::path::Path, args: &Args) -> anyhow::Result<Reproduction> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let v: Value =
+        serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
+    let traj = v
+        .get("trajectory")
+        .and_then(Value::as_array)
+        .ok_or_else(|| {
+            anyhow!(
+                "{}: expected {{\"trajectory\": [{{\"t\": .., \"position\": [..]}}, ..]}}",
+                path.display()
+            )
+        })?;
+    let mut times = Vec::new();
+    let mut positions = Vec::new();
+    for (i, w) in traj.iter().enumerate() {
+        times.push(w.get("t").and_then(Value::as_f64).unwrap_or(0.0));
+        positions.push(vec3(
+            w,
+            "position",
+            &format!("{}: waypoint {i}", path.display()),
+        )?);
+    }
+    Ok(Reproduction {
+        times,
+        positions,
+        table: table_arg(args)?,
+    })
+}
+
+async fn reproduce(args: &Args) -> anyhow::Result<Reproduction> {
+    if let Some(p) = &args.reproduction {
+        return reproduction_file(p, args);
+    }
+    let skill = args.skill.clone().unwrap_or_default();
+    let name = if skill.starts_with("skills/") {
+        skill
+    } else {
+        format!("skills/{skill}")
+    };
+    let obstacles = match &args.obstacles {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read {}", p.display()))?;
+            parse_obstacles(&text, &p.display().to_string())?
+        }
+        None => vec![],
+    };
+    let mut client = pb::skill_service_client::SkillServiceClient::connect(args.server.clone())
+        .await
+        .with_context(|| format!("cannot connect to the skill service at {}", args.server))?;
+    let skill = client
+        .get_skill(pb::GetSkillRequest {
+            name: name.clone(),
+            revision: args.revision,
+        })
+        .await
+        .map_err(|s| anyhow!("GetSkill {name}: {}: {}", s.code(), s.message()))?
+        .into_inner()
+        .skill
+        .ok_or_else(|| anyhow!("GetSkill {name}: empty answer"))?;
+    let dim = skill.dimension as usize;
+    for (what, v) in [("--start", &args.start), ("--goal", &args.goal)] {
+        if !v.is_empty() && v.len() != dim {
+            bail!("{what} has {} numbers but skill {name} is {dim}-D", v.len());
+        }
+    }
+    let table = if let Some(t) = table_arg(args)? {
+        Some(t)
+    } else {
+        skill
+            .robot
+            .as_ref()
+            .and_then(|r| r.table.as_ref())
+            .filter(|t| t.origin.len() == 3)
+            .map(|t| plan::Table {
+                origin: [t.origin[0], t.origin[1], t.origin[2]],
+                yaw: t.yaw,
+            })
+    };
+    if dim == 3 && !args.table.is_empty() {
+        bail!(
+            "skill {name} is 3-D (already in the base frame): --table applies to 2-D skills only"
+        );
+    }
+    let table = if dim == 3 { None } else { table };
+    let resp = client
+        .reproduce(pb::ReproduceRequest {
+            name: name.clone(),
+            revision: args.revision,
+            start: args.start.clone(),
+            goal: args.goal.clone(),
+            obstacles,
+            tool_radius: args.tool_radius,
+            steps: args.steps,
+            ..Default::default()
+        })
+        .await
+        .map_err(|s| anyhow!("Reproduce {name}: {}: {}", s.code(), s.message()))?
+        .into_inner();
+    if let Some(v) = &resp.verification
+        && !v.success
+    {
+        eprintln!("warning: the service's verification failed: {}", v.reason);
+    }
+    Ok(Reproduction {
+        times: resp.trajectory.iter().map(|w| w.t).collect(),
+        positions: resp.trajectory.into_iter().map(|w| w.position).collect(),
+        table,
+    })
+}
+
+fn load_chain(args: &Args) -> anyhow::Result<Chain> {
+    let chain = match &args.urdf {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read URDF {}", p.display()))?;
+            Chain::from_urdf_str(&text, &args.base_frame, &args.tip_frame)
+                .map_err(|e| anyhow!("URDF {}: {e}", p.display()))?
+        }
+        None => Chain::from_urdf_str(
+            lfd_kinematics::sawyer::SAWYER_URDF,
+            &args.base_frame,
+            &args.tip_frame,
+        )
+        .map_err(|e| anyhow!("built-in Sawyer model: {e}"))?,
+    };
+    plan::check_joint_names(&chain).map_err(|e| anyhow!(e))?;
+    Ok(chain)
+}
+
+async fn run(args: &Args) -> anyhow::Result<()> {
+    if !(args.speed_ratio > 0.0 && args.speed_ratio <= 1.0) {
+        bail!("--speed-ratio must be in (0, 1], got {}", args.speed_ratio);
+    }
+    let chain = load_chain(args)?;
+    let rep = reproduce(args).await?;
+    let cartesian = plan::to_base_frame(&rep.positions, rep.table).map_err(|e| anyhow!(e))?;
+    let yaw = rep.table.map(|t| t.yaw).unwrap_or(0.0);
+    let settings = plan::PlanSettings {
+        speed_ratio: args.speed_ratio,
+        accel_per_velocity: args.accel_ratio,
+        free_yaw: args.free_yaw,
+        ..Default::default()
+    };
+    if args.dry_run {
+        let traj = plan::plan(
+            &chain,
+            &cartesian,
+            &rep.times,
+            yaw,
+            &lfd_kinematics::sawyer::NEUTRAL,
+            None,
+            &settings,
+        )
+        .map_err(|e| anyhow!(e))?;
+        if args.json {
+            println!("{}", serde_json::to_string(&traj)?);
+        } else {
+            println!(
+                "{} points over {:.2} s, max tracking error {:.3} mm (dry run: nothing sent)",
+                traj.points.len(),
+                traj.points.last().map(|p| p.time_from_start).unwrap_or(0.0),
+                traj.max_tracking_error * 1e3
+            );
+        }
+        return Ok(());
+    }
+    let master = args.ros_master.clone().ok_or_else(|| {
+        anyhow!("no ROS master: pass --ros-master URL or set ROS_MASTER_URI (or use --dry-run)")
+    })?;
+    let report = ros::execute(&master, args.mode, args.joint_tolerance, |current| {
+        plan::plan(
+            &chain,
+            &cartesian,
+            &rep.times,
+            yaw,
+            current,
+            Some(current),
+            &settings,
+        )
+    })
+    .await;
+    let ok = report.outcome == "succeeded";
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else if ok {
+        println!("succeeded: {}", report.message);
+    } else {
+        eprintln!("{}: {}", report.outcome, report.message);
+    }
+    if !ok {
+        std::process::exit(1);
+    }
+    Ok(())
+}
+
+#[tokio::main]
+async fn main() {
+    let args = Args::parse();
+    if let Err(e) = run(&args).await {
+        if args.json {
+            println!("{}", serde_json::json!({"error": format!("{e:#}")}));
+        }
+        eprintln!("error: {e:#}");
+        std::process::exit(2);
+    }
+}

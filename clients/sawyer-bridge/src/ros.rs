@@ -1,0 +1,476 @@
+//! Live execution over ROS 1 (roslibrust native backend): enable, execute
+//! (FollowJointTrajectory action topics or a 100 Hz JointCommand stream),
+//! watch `/robot/joint_states` and `/robot/state`, stop on any fault.
+
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use roslibrust::codegen::integral_types::{Duration as RosDuration, Time};
+use roslibrust::ros1::NodeHandle;
+use serde::Serialize;
+
+use crate::Mode;
+use crate::msgs::{
+    actionlib_msgs, control_msgs, intera_core_msgs, sensor_msgs, std_msgs, trajectory_msgs,
+};
+use crate::plan::{JointTrajectory, sample};
+
+const JOINT_STATES: &str = "/robot/joint_states";
+const ROBOT_STATE: &str = "/robot/state";
+const ENABLE: &str = "/robot/set_super_enable";
+const STOP: &str = "/robot/set_super_stop";
+const JOINT_COMMAND: &str = "/robot/limb/right/joint_command";
+const ACTION: &str = "/robot/limb/right/follow_joint_trajectory";
+/// Joint states older than this mean the connection to the robot is lost.
+const STALE: Duration = Duration::from_millis(500);
+
+/// How a live execution ended (printed with `--json`).
+#[derive(Debug, Clone, Serialize, Default)]
+pub struct Report {
+    /// `succeeded`, `stopped` (the robot was stopped: e-stop, fault, tracking) or `failed` (before motion).
+    pub outcome: String,
+    /// `action` or `stream`.
+    pub mode: String,
+    /// What happened, for a person.
+    pub message: String,
+    /// Seconds from the start of motion to the end.
+    pub duration_s: f64,
+    /// Points sent (the current state first).
+    pub points: usize,
+    /// Last measured joints, `joint_names` order.
+    pub final_positions: Vec<f64>,
+    /// Largest |measured − final| joint difference at the end, rad.
+    pub final_error: f64,
+    /// Largest measured deviation from the commanded trajectory, rad.
+    pub max_joint_deviation: f64,
+    /// Whether a stop was sent to the robot.
+    pub stop_sent: bool,
+}
+
+#[derive(Default)]
+struct Latest {
+    joints: Option<(Instant, Vec<f64>)>,
+    state: Option<intera_core_msgs::RobotAssemblyState>,
+    result: Option<(u8, i32, String)>,
+    missing: Option<String>,
+}
+
+fn now_time() -> Time {
+    let d = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap_or_default();
+    Time {
+        secs: d.as_secs() as i32,
+        nsecs: d.subsec_nanos() as i32,
+    }
+}
+
+fn ros_duration(s: f64) -> RosDuration {
+    let sec = s.floor();
+    RosDuration {
+        sec: sec as i32,
+        nsec: ((s - sec) * 1e9).round().min(999_999_999.0) as i32,
+    }
+}
+
+fn fault(state: &intera_core_msgs::RobotAssemblyState) -> Option<String> {
+    if state.stopped {
+        Some(format!(
+            "robot stopped (e-stop asserted: estop_button={}, estop_source={})",
+            state.estop_button, state.estop_source
+        ))
+    } else if state.error {
+        Some("robot reports an error".into())
+    } else if !state.enabled {
+        Some("robot was disabled".into())
+    } else {
+        None
+    }
+}
+
+async fn wait_connected(ok: impl Fn() -> bool, secs: f64) -> bool {
+    let end = Instant::now() + Duration::from_secs_f64(secs);
+    while Instant::now() < end {
+        if ok() {
+            return true;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    ok()
+}
+
+/// Connects, reads the current joints, asks `plan` for the trajectory (which
+/// must start at them), enables the robot and executes. Never panics; every
+/// outcome is a [`Report`].
+pub async fn execute<F>(master: &str, mode: Mode, joint_tolerance: f64, plan: F) -> Report
+where
+    F: FnOnce(&[f64]) -> Result<JointTrajectory, String>,
+{
+    let mode_name = match mode {
+        Mode::Action => "action",
+        Mode::Stream => "stream",
+    };
+    let mut report = Report {
+        mode: mode_name.into(),
+        ..Default::default()
+    };
+    match run(master, mode, joint_tolerance, plan, &mut report).await {
+        Ok(()) => report.outcome = "succeeded".into(),
+        Err(msg) => {
+            if report.outcome.is_empty() {
+                report.outcome = "failed".into();
+            }
+            report.message = msg;
+        }
+    }
+    report
+}
+
+async fn run<F>(
+    master: &str,
+    mode: Mode,
+    tol: f64,
+    plan: F,
+    report: &mut Report,
+) -> Result<(), String>
+where
+    F: FnOnce(&[f64]) -> Result<JointTrajectory, String>,
+{
+    let nh = tokio::time::timeout(
+        Duration::from_secs(5),
+        NodeHandle::new(master, &format!("/sawyer_bridge_{}", std::process::id())),
+    )
+    .await
+    .map_err(|_| format!("ROS master at {master} did not answer within 5 s"))?
+    .map_err(|e| format!("cannot reach the ROS master at {master}: {e}"))?;
+    let names: Vec<String> = lfd_kinematics::sawyer::JOINT_NAMES
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    let latest = Arc::new(Mutex::new(Latest::default()));
+
+    let mut js = nh
+        .subscribe::<sensor_msgs::JointState>(JOINT_STATES, 10)
+        .await
+        .map_err(|e| format!("subscribe {JOINT_STATES}: {e}"))?;
+    let mut st = nh
+        .subscribe::<intera_core_msgs::RobotAssemblyState>(ROBOT_STATE, 10)
+        .await
+        .map_err(|e| format!("subscribe {ROBOT_STATE}: {e}"))?;
+    {
+        let latest = latest.clone();
+        let names = names.clone();
+        tokio::spawn(async move {
+            while let Some(m) = js.next().await {
+                // Lagged(n): we were slow and n messages were dropped; the next
+                // one is current, so keep going.
+                let Ok(m) = m else { continue };
+                let mut q = Vec::with_capacity(names.len());
+                let mut missing = None;
+                for n in &names {
+                    match m
+                        .name
+                        .iter()
+                        .position(|x| x == n)
+                        .and_then(|i| m.position.get(i))
+                    {
+                        Some(v) => q.push(*v),
+                        None => missing = Some(n.clone()),
+                    }
+                }
+                let mut l = latest.lock().expect("lock");
+                match missing {
+                    Some(n) => l.missing = Some(n),
+                    None => l.joints = Some((Instant::now(), q)),
+                }
+            }
+        });
+    }
+    {
+        let latest = latest.clone();
+        tokio::spawn(async move {
+            while let Some(m) = st.next().await {
+                let Ok(m) = m else { continue };
+                latest.lock().expect("lock").state = Some(m);
+            }
+        });
+    }
+    let enable = nh
+        .advertise::<std_msgs::Bool>(ENABLE, 1, false)
+        .await
+        .map_err(|e| format!("advertise {ENABLE}: {e}"))?;
+    let stop = nh
+        .advertise::<std_msgs::Empty>(STOP, 1, false)
+        .await
+        .map_err(|e| format!("advertise {STOP}: {e}"))?;
+
+    // Current joints.
+    let t0 = Instant::now();
+    let current = loop {
+        {
+            let l = latest.lock().expect("lock");
+            if let Some((_, q)) = &l.joints {
+                break q.clone();
+            }
+            if let Some(n) = &l.missing {
+                return Err(format!(
+                    "{JOINT_STATES} has no joint {n:?}; is this a Sawyer (joints {names:?})?"
+                ));
+            }
+        }
+        if t0.elapsed() > Duration::from_secs(5) {
+            return Err(format!(
+                "no message on {JOINT_STATES} within 5 s; is the robot (or the driver) running?"
+            ));
+        }
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    };
+    let traj = plan(&current)?;
+    report.points = traj.points.len();
+    let final_q = traj
+        .points
+        .last()
+        .map(|p| p.positions.clone())
+        .unwrap_or_default();
+
+    // Mode-specific publishers before enabling, so nothing waits later.
+    let cmd_pub = match mode {
+        Mode::Stream => Some(
+            nh.advertise::<intera_core_msgs::JointCommand>(JOINT_COMMAND, 10, false)
+                .await
+                .map_err(|e| format!("advertise {JOINT_COMMAND}: {e}"))?,
+        ),
+        Mode::Action => None,
+    };
+    let (goal_pub, cancel_pub) = match mode {
+        Mode::Action => {
+            let g = nh
+                .advertise::<control_msgs::FollowJointTrajectoryActionGoal>(
+                    &format!("{ACTION}/goal"),
+                    1,
+                    false,
+                )
+                .await
+                .map_err(|e| format!("advertise {ACTION}/goal: {e}"))?;
+            let c = nh
+                .advertise::<actionlib_msgs::GoalID>(&format!("{ACTION}/cancel"), 1, false)
+                .await
+                .map_err(|e| format!("advertise {ACTION}/cancel: {e}"))?;
+            let mut res = nh
+                .subscribe::<control_msgs::FollowJointTrajectoryActionResult>(
+                    &format!("{ACTION}/result"),
+                    10,
+                )
+                .await
+                .map_err(|e| format!("subscribe {ACTION}/result: {e}"))?;
+            let latest = latest.clone();
+            tokio::spawn(async move {
+                while let Some(m) = res.next().await {
+                    let Ok(m) = m else { continue };
+                    if m.status.goal_id.id.starts_with("sawyer_bridge-") {
+                        latest.lock().expect("lock").result = Some((
+                            m.status.status,
+                            m.result.error_code,
+                            m.result.error_string.clone(),
+                        ));
+                    }
+                }
+            });
+            (Some(g), Some(c))
+        }
+        Mode::Stream => (None, None),
+    };
+
+    if !wait_connected(|| stop.has_connected_clients(), 3.0).await {
+        return Err(format!(
+            "nothing subscribes to {STOP}: refusing to move a robot that cannot be stopped"
+        ));
+    }
+    // Enable: Bool true on set_super_enable until /robot/state.enabled.
+    if !wait_connected(|| enable.has_connected_clients(), 3.0).await {
+        return Err(format!(
+            "nothing subscribes to {ENABLE}; is the robot driver running?"
+        ));
+    }
+    let t0 = Instant::now();
+    loop {
+        let s = latest.lock().expect("lock").state.clone();
+        if let Some(s) = &s {
+            if s.stopped {
+                return Err(format!("cannot enable: {}", fault(s).unwrap_or_default()));
+            }
+            if s.enabled && !s.error {
+                break;
+            }
+        }
+        if t0.elapsed() > Duration::from_secs(5) {
+            return Err(format!(
+                "robot did not report enabled on {ROBOT_STATE} within 5 s"
+            ));
+        }
+        let _ = enable.publish(&std_msgs::Bool { data: true }).await;
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+
+    let goal_id = format!("sawyer_bridge-{}-{}", std::process::id(), now_time().secs);
+    let end_t = traj.points.last().map(|p| p.time_from_start).unwrap_or(0.0);
+    if let Some(g) = &goal_pub {
+        if !wait_connected(|| g.has_connected_clients(), 5.0).await {
+            return Err(format!(
+                "no FollowJointTrajectory action server on {ACTION} (nothing subscribes to its goal topic); try --mode stream"
+            ));
+        }
+        let goal = control_msgs::FollowJointTrajectoryActionGoal {
+            header: std_msgs::Header {
+                seq: 0,
+                stamp: now_time(),
+                frame_id: String::new(),
+            },
+            goal_id: actionlib_msgs::GoalID {
+                stamp: now_time(),
+                id: goal_id.clone(),
+            },
+            goal: control_msgs::FollowJointTrajectoryGoal {
+                trajectory: trajectory_msgs::JointTrajectory {
+                    header: std_msgs::Header {
+                        seq: 0,
+                        stamp: Time { secs: 0, nsecs: 0 },
+                        frame_id: String::new(),
+                    },
+                    joint_names: traj.joint_names.clone(),
+                    points: traj
+                        .points
+                        .iter()
+                        .map(|p| trajectory_msgs::JointTrajectoryPoint {
+                            positions: p.positions.clone(),
+                            velocities: p.velocities.clone(),
+                            accelerations: vec![],
+                            effort: vec![],
+                            time_from_start: ros_duration(p.time_from_start),
+                        })
+                        .collect(),
+                },
+                path_tolerance: vec![],
+                goal_tolerance: vec![],
+                goal_time_tolerance: ros_duration(1.0),
+            },
+        };
+        g.publish(&goal)
+            .await
+            .map_err(|e| format!("publish goal: {e}"))?;
+    }
+
+    let start = Instant::now();
+    let mut tick = tokio::time::interval(Duration::from_millis(10));
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let mut settle_since: Option<Instant> = None;
+    let outcome: Result<(), String> = loop {
+        tick.tick().await;
+        let t = start.elapsed().as_secs_f64();
+        let (desired, _) = sample(&traj.points, t);
+        if let Some(p) = &cmd_pub {
+            let cmd = intera_core_msgs::JointCommand {
+                header: std_msgs::Header {
+                    seq: 0,
+                    stamp: now_time(),
+                    frame_id: String::new(),
+                },
+                mode: 1, // POSITION_MODE
+                names: traj.joint_names.clone(),
+                position: desired.clone(),
+                velocity: vec![],
+                acceleration: vec![],
+                effort: vec![],
+            };
+            if let Err(e) = p.publish(&cmd).await {
+                break Err(format!("publish joint command: {e}"));
+            }
+        }
+        let (joints, state, result) = {
+            let l = latest.lock().expect("lock");
+            (l.joints.clone(), l.state.clone(), l.result.clone())
+        };
+        if let Some(s) = &state
+            && let Some(f) = fault(s)
+        {
+            break Err(f);
+        }
+        let Some((stamp, q)) = joints else {
+            break Err("lost joint states".into());
+        };
+        if stamp.elapsed() > STALE {
+            break Err(format!(
+                "lost connection: no {JOINT_STATES} for {:.1} s",
+                stamp.elapsed().as_secs_f64()
+            ));
+        }
+        report.final_positions = q.clone();
+        let dev = q
+            .iter()
+            .zip(&desired)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        report.max_joint_deviation = report.max_joint_deviation.max(dev);
+        if dev > tol {
+            break Err(format!(
+                "tracking error: joints are {dev:.3} rad from the commanded trajectory at t = {t:.2} s (tolerance {tol} rad)"
+            ));
+        }
+        let final_err = q
+            .iter()
+            .zip(&final_q)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        report.final_error = final_err;
+        if let Some((status, code, text)) = result {
+            // actionlib: 3 SUCCEEDED.
+            if status == 3 && code == 0 {
+                break Ok(());
+            }
+            break Err(format!(
+                "action server ended the goal with status {status}, error_code {code}: {text}"
+            ));
+        }
+        if mode == Mode::Stream && t >= end_t {
+            if final_err < 0.01 {
+                let since = *settle_since.get_or_insert_with(Instant::now);
+                if since.elapsed() > Duration::from_millis(50) {
+                    break Ok(());
+                }
+            }
+            if t > end_t + 3.0 {
+                break Err(format!(
+                    "did not settle at the final joints: {final_err:.3} rad off 3 s after the end"
+                ));
+            }
+        }
+        if mode == Mode::Action && t > end_t + 10.0 {
+            break Err("no result from the action server 10 s after the trajectory's end".into());
+        }
+    };
+    report.duration_s = start.elapsed().as_secs_f64();
+    match outcome {
+        Ok(()) => {
+            report.message = format!(
+                "reached the final joints ({:.4} rad) in {:.2} s",
+                report.final_error, report.duration_s
+            );
+            Ok(())
+        }
+        Err(e) => {
+            if let Some(c) = &cancel_pub {
+                let _ = c
+                    .publish(&actionlib_msgs::GoalID {
+                        stamp: Time { secs: 0, nsecs: 0 },
+                        id: goal_id,
+                    })
+                    .await;
+            }
+            let _ = stop.publish(&std_msgs::Empty {}).await;
+            report.stop_sent = true;
+            report.outcome = "stopped".into();
+            tokio::time::sleep(Duration::from_millis(100)).await;
+            Err(format!("{e}; sent stop on {STOP}"))
+        }
+    }
+}
