@@ -408,3 +408,250 @@ impl SkillStore for EmbeddedStore {
         .await
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+    use std::collections::BTreeMap;
+
+    fn rt() -> tokio::runtime::Runtime {
+        tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .unwrap()
+    }
+
+    fn rec(id: &str, description: &str) -> SkillRecord {
+        SkillRecord {
+            id: id.into(),
+            revision: 0,
+            etag: String::new(),
+            create_time_ms: 0,
+            update_time_ms: 0,
+            description: description.into(),
+            dimension: 2,
+            robot: None,
+            demonstrations: vec![],
+            model: None,
+            train_seconds: 0.0,
+            aliases: BTreeMap::new(),
+        }
+    }
+
+    #[test]
+    fn revisions_etags_and_cas() {
+        let dir = tempfile::tempdir().unwrap();
+        rt().block_on(async {
+            let s = EmbeddedStore::open(dir.path().join("s.redb")).unwrap();
+            let r1 = s.create(rec("a", "one")).await.unwrap();
+            assert_eq!(r1.revision, 1);
+            assert!(matches!(
+                s.create(rec("a", "x")).await,
+                Err(StoreError::AlreadyExists(_))
+            ));
+            let mut n = r1.clone();
+            n.description = "two".into();
+            let r2 = s.put(n.clone(), Some(&r1.etag)).await.unwrap();
+            assert_eq!((r2.revision, r2.create_time_ms), (2, r1.create_time_ms));
+            assert_ne!(r2.etag, r1.etag);
+            // Same base again: lost update refused, with or without etag.
+            assert!(matches!(
+                s.put(n.clone(), None).await,
+                Err(StoreError::Aborted { .. })
+            ));
+            let mut n2 = r2.clone();
+            n2.description = "three".into();
+            assert!(matches!(
+                s.put(n2.clone(), Some(&r1.etag)).await,
+                Err(StoreError::Aborted { .. })
+            ));
+            assert_eq!(s.get("a", None).await.unwrap(), r2);
+            assert_eq!(s.get("a", Some(1)).await.unwrap(), r1);
+            assert!(matches!(
+                s.get("a", Some(3)).await,
+                Err(StoreError::NotFound(_))
+            ));
+            assert_eq!(s.head("a").await.unwrap(), SkillHead::of(&r2));
+            let revs = s.revisions("a", 1, None).await.unwrap();
+            assert_eq!(revs.items, vec![r2.clone()]);
+            let revs2 = s
+                .revisions("a", 1, revs.next_page_token.as_deref())
+                .await
+                .unwrap();
+            assert_eq!(
+                (revs2.items, revs2.next_page_token),
+                (vec![r1.clone()], None)
+            );
+            assert!(matches!(
+                s.delete("a", Some(&r1.etag)).await,
+                Err(StoreError::Aborted { .. })
+            ));
+            s.delete("a", Some(&r2.etag)).await.unwrap();
+            assert!(matches!(
+                s.get("a", None).await,
+                Err(StoreError::NotFound(_))
+            ));
+            assert!(matches!(
+                s.list(10, Some("zz")).await,
+                Err(StoreError::InvalidArgument(_))
+            ));
+            s.ping().await.unwrap();
+        });
+    }
+
+    #[test]
+    fn committed_data_survives_reopen() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("s.redb");
+        let (a, b) = rt().block_on(async {
+            let s = EmbeddedStore::open(&path).unwrap();
+            let a = s.create(rec("a", "x")).await.unwrap();
+            let b = s.create(rec("b", "y")).await.unwrap();
+            let mut b2 = b.clone();
+            b2.aliases.insert("prod".into(), 1);
+            let b2 = s.put(b2, None).await.unwrap();
+            (a, b2)
+        });
+        rt().block_on(async {
+            let s = EmbeddedStore::open(&path).unwrap();
+            assert_eq!(s.get("a", None).await.unwrap(), a);
+            assert_eq!(s.get("b", None).await.unwrap(), b);
+            assert_eq!(s.head("b").await.unwrap().aliases.get("prod"), Some(&1));
+            let page = s.list(10, None).await.unwrap();
+            assert_eq!(page.items, vec![a, b]);
+        });
+    }
+
+    #[test]
+    fn refuses_newer_schema_and_non_redb_files() {
+        let dir = tempfile::tempdir().unwrap();
+        let junk = dir.path().join("junk.redb");
+        std::fs::write(&junk, b"this is not a database at all, not even close....").unwrap();
+        assert!(EmbeddedStore::open(&junk).is_err());
+        let p = dir.path().join("s.redb");
+        {
+            let db = Database::create(&p).unwrap();
+            let tx = db.begin_write().unwrap();
+            tx.open_table(META)
+                .unwrap()
+                .insert("schema_version", 99u64)
+                .unwrap();
+            tx.commit().unwrap();
+        }
+        let e = EmbeddedStore::open(&p).unwrap_err().to_string();
+        assert!(e.contains("schema version 99"), "{e}");
+    }
+
+    #[derive(Debug, Clone)]
+    enum Op {
+        Create(usize),
+        Put {
+            id: usize,
+            fresh_etag: bool,
+            stale_base: bool,
+        },
+        Delete {
+            id: usize,
+            fresh_etag: bool,
+        },
+        List(usize),
+    }
+
+    fn op() -> impl Strategy<Value = Op> {
+        prop_oneof![
+            (0..4usize).prop_map(Op::Create),
+            (0..4usize, any::<bool>(), any::<bool>()).prop_map(|(id, fresh_etag, stale_base)| {
+                Op::Put {
+                    id,
+                    fresh_etag,
+                    stale_base,
+                }
+            }),
+            (0..4usize, any::<bool>()).prop_map(|(id, fresh_etag)| Op::Delete { id, fresh_etag }),
+            (1..4usize).prop_map(Op::List),
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 24, rng_seed: proptest::test_runner::RngSeed::Fixed(7), ..ProptestConfig::default() })]
+        /// A random sequence of operations agrees with an in-memory model:
+        /// every accepted write is one new revision, every refused one
+        /// changes nothing.
+        #[test]
+        fn random_ops_match_a_model(ops in proptest::collection::vec(op(), 1..16)) {
+            let dir = tempfile::tempdir().unwrap();
+            rt().block_on(async {
+                let s = EmbeddedStore::open(dir.path().join("p.redb")).unwrap();
+                // Model: id -> list of revisions (descriptions).
+                let mut model: BTreeMap<String, Vec<SkillRecord>> = BTreeMap::new();
+                for (step, op) in ops.iter().enumerate() {
+                    match op {
+                        Op::Create(i) => {
+                            let id = format!("s{i}");
+                            let r = s.create(rec(&id, &format!("c{step}"))).await;
+                            if model.contains_key(&id) {
+                                prop_assert!(matches!(r, Err(StoreError::AlreadyExists(_))));
+                            } else {
+                                model.insert(id, vec![r.unwrap()]);
+                            }
+                        }
+                        Op::Put { id, fresh_etag, stale_base } => {
+                            let id = format!("s{id}");
+                            let Some(revs) = model.get_mut(&id) else {
+                                let r = s.put(rec(&id, "x"), None).await;
+                                prop_assert!(matches!(r, Err(StoreError::NotFound(_))));
+                                continue;
+                            };
+                            let latest = revs.last().unwrap().clone();
+                            let mut next = latest.clone();
+                            next.description = format!("p{step}");
+                            if *stale_base { next.revision -= 1; }
+                            let etag = if *fresh_etag { latest.etag.clone() } else { "bogus".into() };
+                            let r = s.put(next, Some(&etag)).await;
+                            if *fresh_etag && !*stale_base {
+                                let r = r.unwrap();
+                                prop_assert_eq!(r.revision, latest.revision + 1);
+                                revs.push(r);
+                            } else {
+                                prop_assert!(matches!(r, Err(StoreError::Aborted { .. })), "expected Aborted");
+                            }
+                        }
+                        Op::Delete { id, fresh_etag } => {
+                            let id = format!("s{id}");
+                            let etag = match (model.get(&id), fresh_etag) {
+                                (Some(revs), true) => revs.last().unwrap().etag.clone(),
+                                _ => "bogus".into(),
+                            };
+                            let r = s.delete(&id, Some(&etag)).await;
+                            match (model.contains_key(&id), fresh_etag) {
+                                (false, _) => prop_assert!(matches!(r, Err(StoreError::NotFound(_)))),
+                                (true, true) => { r.unwrap(); model.remove(&id); }
+                                (true, false) => prop_assert!(matches!(r, Err(StoreError::Aborted { .. })), "expected Aborted"),
+                            }
+                        }
+                        Op::List(n) => {
+                            let mut token: Option<String> = None;
+                            let mut all = vec![];
+                            loop {
+                                let p = s.list(*n, token.as_deref()).await.unwrap();
+                                prop_assert!(p.items.len() <= *n);
+                                all.extend(p.items);
+                                match p.next_page_token { Some(t) => token = Some(t), None => break }
+                            }
+                            let want: Vec<SkillRecord> = model.values().map(|v| v.last().unwrap().clone()).collect();
+                            prop_assert_eq!(all, want);
+                        }
+                    }
+                }
+                for (id, revs) in &model {
+                    for r in revs {
+                        prop_assert_eq!(&s.get(id, Some(r.revision)).await.unwrap(), r);
+                    }
+                    prop_assert_eq!(s.head(id).await.unwrap(), SkillHead::of(revs.last().unwrap()));
+                }
+                Ok(())
+            })?;
+        }
+    }
+}
