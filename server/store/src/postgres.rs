@@ -8,7 +8,7 @@
 //!
 //! ```sql
 //! lfd_skills(id TEXT COLLATE "C" PRIMARY KEY, latest_revision BIGINT, etag TEXT,
-//!            create_time_ms BIGINT, update_time_ms BIGINT)
+//!            create_time_ms BIGINT, update_time_ms BIGINT, aliases JSONB)
 //! lfd_skill_revisions(id TEXT COLLATE "C" REFERENCES lfd_skills ON DELETE CASCADE,
 //!                     revision BIGINT, etag TEXT, record JSONB, PRIMARY KEY (id, revision))
 //! lfd_schema_migrations(version INT PRIMARY KEY, applied_at TIMESTAMPTZ)
@@ -37,14 +37,14 @@
 //! (or the first [`SkillStore::ping`]), under a transaction-scoped advisory
 //! lock so that replicas starting together apply each migration once.
 
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::Duration;
 
 use async_trait::async_trait;
 use deadpool_postgres::{Manager, ManagerConfig, Pool, PoolError, RecyclingMethod, Runtime};
-use tokio_postgres::error::SqlState;
 use tokio_postgres::NoTls;
+use tokio_postgres::error::SqlState;
 
-use crate::{Page, SkillRecord, SkillStore, StoreError};
+use crate::{Page, SkillHead, SkillRecord, SkillStore, StoreError, new_etag, now_ms};
 
 /// Key of the advisory lock held while applying migrations (`"lfdmigr"` in ASCII).
 const MIGRATION_LOCK_KEY: i64 = 0x6c66_646d_6967_72;
@@ -58,7 +58,8 @@ CREATE TABLE lfd_skills (
     latest_revision BIGINT NOT NULL CHECK (latest_revision >= 1),
     etag            TEXT   NOT NULL,
     create_time_ms  BIGINT NOT NULL,
-    update_time_ms  BIGINT NOT NULL
+    update_time_ms  BIGINT NOT NULL,
+    aliases         JSONB  NOT NULL DEFAULT '{}'::jsonb
 );
 CREATE TABLE lfd_skill_revisions (
     id       TEXT COLLATE "C" NOT NULL REFERENCES lfd_skills (id) ON DELETE CASCADE,
@@ -178,29 +179,60 @@ fn describe(e: &OpError) -> String {
         OpError::Store(e) => e.to_string(),
         OpError::Db(e) => match e.as_db_error() {
             Some(db) => format!("{} ({})", db.message(), db.code().code()),
-            None => format!("{e}: {}", std::error::Error::source(e).map(|s| s.to_string()).unwrap_or_default()),
+            None => format!(
+                "{e}: {}",
+                std::error::Error::source(e)
+                    .map(|s| s.to_string())
+                    .unwrap_or_default()
+            ),
         },
         OpError::Pool(PoolError::Backend(e)) => {
-            format!("{e}: {}", std::error::Error::source(e).map(|s| s.to_string()).unwrap_or_default())
+            format!(
+                "{e}: {}",
+                std::error::Error::source(e)
+                    .map(|s| s.to_string())
+                    .unwrap_or_default()
+            )
         }
         OpError::Pool(e) => e.to_string(),
     }
 }
 
-fn now_ms() -> i64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_millis() as i64).unwrap_or(0)
+fn hex(s: &str) -> String {
+    s.bytes().map(|b| format!("{b:02x}")).collect()
 }
 
-fn new_etag() -> String {
-    uuid::Uuid::new_v4().simple().to_string()
+fn unhex(s: &str) -> Option<String> {
+    if s.len() % 2 != 0 {
+        return None;
+    }
+    let bytes: Option<Vec<u8>> = (0..s.len())
+        .step_by(2)
+        .map(|i| u8::from_str_radix(s.get(i..i + 2)?, 16).ok())
+        .collect();
+    String::from_utf8(bytes?).ok()
+}
+
+fn bad_token(token: &str) -> StoreError {
+    StoreError::InvalidArgument(format!(
+        "page_token {token:?} was not issued by this server; omit it to start from the first page"
+    ))
+}
+
+fn encode_aliases(record: &SkillRecord) -> Result<String, StoreError> {
+    serde_json::to_string(&record.aliases).map_err(|e| {
+        StoreError::Internal(format!("cannot encode aliases of skill {}: {e}", record.id))
+    })
 }
 
 fn encode(record: &SkillRecord) -> Result<String, StoreError> {
-    serde_json::to_string(record).map_err(|e| StoreError::Internal(format!("cannot encode skill {}: {e}", record.id)))
+    serde_json::to_string(record)
+        .map_err(|e| StoreError::Internal(format!("cannot encode skill {}: {e}", record.id)))
 }
 
 fn decode(text: &str) -> Result<SkillRecord, StoreError> {
-    serde_json::from_str(text).map_err(|e| StoreError::Internal(format!("corrupt skill record in PostgreSQL: {e}")))
+    serde_json::from_str(text)
+        .map_err(|e| StoreError::Internal(format!("corrupt skill record in PostgreSQL: {e}")))
 }
 
 fn to_i64(rev: u64) -> Result<i64, StoreError> {
@@ -216,7 +248,11 @@ struct Retry<'a> {
 
 impl<'a> Retry<'a> {
     fn new(op: &'static str, options: &'a PostgresOptions) -> Self {
-        Self { op, attempt: 0, options }
+        Self {
+            op,
+            attempt: 0,
+            options,
+        }
     }
 
     /// Handles a failed attempt: sleeps and returns `Ok` to try again, or
@@ -241,7 +277,11 @@ impl<'a> Retry<'a> {
                 describe(&e)
             )))
         } else {
-            Err(StoreError::Internal(format!("PostgreSQL {} failed: {}", self.op, describe(&e))))
+            Err(StoreError::Internal(format!(
+                "PostgreSQL {} failed: {}",
+                self.op,
+                describe(&e)
+            )))
         }
     }
 }
@@ -267,7 +307,13 @@ impl PostgresStore {
         if pg.get_application_name().is_none() {
             pg.application_name("lfd-server");
         }
-        let manager = Manager::from_config(pg, NoTls, ManagerConfig { recycling_method: RecyclingMethod::Fast });
+        let manager = Manager::from_config(
+            pg,
+            NoTls,
+            ManagerConfig {
+                recycling_method: RecyclingMethod::Fast,
+            },
+        );
         let pool = Pool::builder(manager)
             .max_size(options.max_connections.max(1))
             .wait_timeout(Some(options.pool_wait_timeout))
@@ -324,22 +370,39 @@ impl PostgresStore {
     async fn try_migrate(&self) -> Result<usize, OpError> {
         let mut client = self.pool.get().await?;
         let tx = client.transaction().await?;
-        tx.execute("SELECT pg_advisory_xact_lock($1)", &[&MIGRATION_LOCK_KEY]).await?;
+        tx.execute("SELECT pg_advisory_xact_lock($1)", &[&MIGRATION_LOCK_KEY])
+            .await?;
         tx.batch_execute(
             "CREATE TABLE IF NOT EXISTS lfd_schema_migrations (
                  version    INT PRIMARY KEY,
                  applied_at TIMESTAMPTZ NOT NULL DEFAULT now())",
         )
         .await?;
-        let done: Vec<i32> =
-            tx.query("SELECT version FROM lfd_schema_migrations", &[]).await?.iter().map(|r| r.get(0)).collect();
+        let done: Vec<i32> = tx
+            .query("SELECT version FROM lfd_schema_migrations", &[])
+            .await?
+            .iter()
+            .map(|r| r.get(0))
+            .collect();
+        let newest = done.iter().copied().max().unwrap_or(0);
+        if newest > Self::latest_schema_version() {
+            return Err(StoreError::Internal(format!(
+                "the database has schema version {newest}, newer than this server's {}; upgrade lfd-server",
+                Self::latest_schema_version()
+            ))
+            .into());
+        }
         let mut applied = 0;
         for (version, sql) in MIGRATIONS {
             if done.contains(version) {
                 continue;
             }
             tx.batch_execute(sql).await?;
-            tx.execute("INSERT INTO lfd_schema_migrations (version) VALUES ($1)", &[version]).await?;
+            tx.execute(
+                "INSERT INTO lfd_schema_migrations (version) VALUES ($1)",
+                &[version],
+            )
+            .await?;
             applied += 1;
         }
         tx.commit().await?;
@@ -354,7 +417,12 @@ impl PostgresStore {
         loop {
             let attempt = async {
                 let client = self.pool.get().await?;
-                let row = client.query_one("SELECT COALESCE(MAX(version), 0) FROM lfd_schema_migrations", &[]).await?;
+                let row = client
+                    .query_one(
+                        "SELECT COALESCE(MAX(version), 0) FROM lfd_schema_migrations",
+                        &[],
+                    )
+                    .await?;
                 Ok::<i32, OpError>(row.get(0))
             };
             match attempt.await {
@@ -369,15 +437,20 @@ impl PostgresStore {
         MIGRATIONS.last().map(|m| m.0).unwrap_or(0)
     }
 
-    async fn try_create(&self, record: &SkillRecord, etag: &str, retried: bool) -> Result<SkillRecord, OpError> {
+    async fn try_create(
+        &self,
+        record: &SkillRecord,
+        etag: &str,
+        retried: bool,
+    ) -> Result<SkillRecord, OpError> {
         let mut client = self.pool.get().await?;
         let tx = client.transaction().await?;
         let now = now_ms();
         let inserted = tx
             .execute(
-                "INSERT INTO lfd_skills (id, latest_revision, etag, create_time_ms, update_time_ms)
-                 VALUES ($1, 1, $2, $3, $3) ON CONFLICT (id) DO NOTHING",
-                &[&record.id, &etag, &now],
+                "INSERT INTO lfd_skills (id, latest_revision, etag, create_time_ms, update_time_ms, aliases)
+                 VALUES ($1, 1, $2, $3, $3, $4::text::jsonb) ON CONFLICT (id) DO NOTHING",
+                &[&record.id, &etag, &now, &encode_aliases(record)?],
             )
             .await?;
         if inserted == 0 {
@@ -442,6 +515,30 @@ impl PostgresStore {
         }
     }
 
+    async fn try_head(&self, id: &str) -> Result<SkillHead, OpError> {
+        let client = self.pool.get().await?;
+        let row = client
+            .query_opt(
+                "SELECT latest_revision, etag, create_time_ms, aliases::text FROM lfd_skills WHERE id = $1",
+                &[&id],
+            )
+            .await?;
+        let Some(row) = row else {
+            return Err(StoreError::NotFound(format!("skill {id}")).into());
+        };
+        let revision: i64 = row.get(0);
+        let aliases: &str = row.get(3);
+        Ok(SkillHead {
+            id: id.to_string(),
+            revision: revision as u64,
+            etag: row.get(1),
+            create_time_ms: row.get(2),
+            aliases: serde_json::from_str(aliases).map_err(|e| {
+                StoreError::Internal(format!("corrupt aliases of skill {id} in PostgreSQL: {e}"))
+            })?,
+        })
+    }
+
     async fn try_list(&self, page_size: usize, after: &str) -> Result<Page<SkillRecord>, OpError> {
         let client = self.pool.get().await?;
         let limit = page_size.max(1) as i64 + 1;
@@ -453,19 +550,32 @@ impl PostgresStore {
                 &[&after, &limit],
             )
             .await?;
-        let mut items = rows.iter().map(|r| decode(r.get(0))).collect::<Result<Vec<_>, _>>()?;
+        let mut items = rows
+            .iter()
+            .map(|r| decode(r.get(0)))
+            .collect::<Result<Vec<_>, _>>()?;
         let next_page_token = if items.len() > page_size.max(1) {
             items.truncate(page_size.max(1));
-            items.last().map(|r| r.id.clone())
+            items.last().map(|r| format!("s{}", hex(&r.id)))
         } else {
             None
         };
-        Ok(Page { items, next_page_token })
+        Ok(Page {
+            items,
+            next_page_token,
+        })
     }
 
-    async fn try_revisions(&self, id: &str, page_size: usize, below: i64) -> Result<Page<SkillRecord>, OpError> {
+    async fn try_revisions(
+        &self,
+        id: &str,
+        page_size: usize,
+        below: i64,
+    ) -> Result<Page<SkillRecord>, OpError> {
         let client = self.pool.get().await?;
-        let exists = client.query_opt("SELECT 1 FROM lfd_skills WHERE id = $1", &[&id]).await?;
+        let exists = client
+            .query_opt("SELECT 1 FROM lfd_skills WHERE id = $1", &[&id])
+            .await?;
         if exists.is_none() {
             return Err(StoreError::NotFound(format!("skill {id}")).into());
         }
@@ -477,14 +587,20 @@ impl PostgresStore {
                 &[&id, &below, &limit],
             )
             .await?;
-        let mut items = rows.iter().map(|r| decode(r.get(0))).collect::<Result<Vec<_>, _>>()?;
+        let mut items = rows
+            .iter()
+            .map(|r| decode(r.get(0)))
+            .collect::<Result<Vec<_>, _>>()?;
         let next_page_token = if items.len() > page_size.max(1) {
             items.truncate(page_size.max(1));
-            items.last().map(|r| r.revision.to_string())
+            items.last().map(|r| format!("r{}", r.revision))
         } else {
             None
         };
-        Ok(Page { items, next_page_token })
+        Ok(Page {
+            items,
+            next_page_token,
+        })
     }
 
     async fn try_put(
@@ -524,7 +640,12 @@ impl PostgresStore {
         if let Some(expected) = expected_etag
             && expected != current
         {
-            return Err(StoreError::Aborted { id: next.id.clone(), expected: expected.to_string(), current }.into());
+            return Err(StoreError::Aborted {
+                id: next.id.clone(),
+                expected: expected.to_string(),
+                current,
+            }
+            .into());
         }
         if latest != base {
             return Err(StoreError::Aborted {
@@ -547,9 +668,17 @@ impl PostgresStore {
         .await?;
         let moved = tx
             .execute(
-                "UPDATE lfd_skills SET latest_revision = $2, etag = $3, update_time_ms = $4
+                "UPDATE lfd_skills SET latest_revision = $2, etag = $3, update_time_ms = $4,
+                     aliases = $6::text::jsonb
                  WHERE id = $1 AND latest_revision = $5",
-                &[&stored.id, &(base + 1), &etag, &now, &base],
+                &[
+                    &stored.id,
+                    &(base + 1),
+                    &etag,
+                    &now,
+                    &base,
+                    &encode_aliases(&stored)?,
+                ],
             )
             .await?;
         if moved != 1 {
@@ -565,10 +694,20 @@ impl PostgresStore {
         Ok(stored)
     }
 
-    async fn try_delete(&self, id: &str, expected_etag: Option<&str>, retried: bool) -> Result<(), OpError> {
+    async fn try_delete(
+        &self,
+        id: &str,
+        expected_etag: Option<&str>,
+        retried: bool,
+    ) -> Result<(), OpError> {
         let mut client = self.pool.get().await?;
         let tx = client.transaction().await?;
-        let head = tx.query_opt("SELECT etag FROM lfd_skills WHERE id = $1 FOR UPDATE", &[&id]).await?;
+        let head = tx
+            .query_opt(
+                "SELECT etag FROM lfd_skills WHERE id = $1 FOR UPDATE",
+                &[&id],
+            )
+            .await?;
         let Some(head) = head else {
             if retried {
                 // An earlier attempt may have committed before its connection died.
@@ -580,9 +719,15 @@ impl PostgresStore {
         if let Some(expected) = expected_etag
             && expected != current
         {
-            return Err(StoreError::Aborted { id: id.to_string(), expected: expected.to_string(), current }.into());
+            return Err(StoreError::Aborted {
+                id: id.to_string(),
+                expected: expected.to_string(),
+                current,
+            }
+            .into());
         }
-        tx.execute("DELETE FROM lfd_skills WHERE id = $1", &[&id]).await?;
+        tx.execute("DELETE FROM lfd_skills WHERE id = $1", &[&id])
+            .await?;
         tx.commit().await?;
         Ok(())
     }
@@ -592,7 +737,7 @@ impl PostgresStore {
 impl SkillStore for PostgresStore {
     async fn create(&self, record: SkillRecord) -> Result<SkillRecord, StoreError> {
         self.ensure_migrated().await?;
-        let etag = new_etag();
+        let etag = new_etag(1);
         let mut retry = Retry::new("create", &self.options);
         loop {
             match self.try_create(&record, &etag, retry.attempt > 0).await {
@@ -613,12 +758,22 @@ impl SkillStore for PostgresStore {
         }
     }
 
-    async fn list(&self, page_size: usize, page_token: Option<&str>) -> Result<Page<SkillRecord>, StoreError> {
+    async fn list(
+        &self,
+        page_size: usize,
+        page_token: Option<&str>,
+    ) -> Result<Page<SkillRecord>, StoreError> {
         self.ensure_migrated().await?;
-        let after = page_token.unwrap_or("");
+        let after = match page_token {
+            None | Some("") => String::new(),
+            Some(t) => t
+                .strip_prefix('s')
+                .and_then(unhex)
+                .ok_or_else(|| bad_token(t))?,
+        };
         let mut retry = Retry::new("list", &self.options);
         loop {
-            match self.try_list(page_size, after).await {
+            match self.try_list(page_size, &after).await {
                 Ok(r) => return Ok(r),
                 Err(e) => retry.failed(e).await?,
             }
@@ -634,9 +789,11 @@ impl SkillStore for PostgresStore {
         self.ensure_migrated().await?;
         let below = match page_token.filter(|t| !t.is_empty()) {
             None => i64::MAX,
-            Some(t) => t.parse::<i64>().map_err(|_| {
-                StoreError::NotFound(format!("page token {t:?} of skill {id} (pass a token from a previous response)"))
-            })?,
+            Some(t) => t
+                .strip_prefix('r')
+                .and_then(|n| n.parse::<i64>().ok())
+                .filter(|n| *n >= 1)
+                .ok_or_else(|| bad_token(t))?,
         };
         let mut retry = Retry::new("revision listing", &self.options);
         loop {
@@ -647,12 +804,19 @@ impl SkillStore for PostgresStore {
         }
     }
 
-    async fn put(&self, next: SkillRecord, expected_etag: Option<&str>) -> Result<SkillRecord, StoreError> {
+    async fn put(
+        &self,
+        next: SkillRecord,
+        expected_etag: Option<&str>,
+    ) -> Result<SkillRecord, StoreError> {
         self.ensure_migrated().await?;
-        let etag = new_etag();
+        let etag = new_etag(next.revision.saturating_add(1));
         let mut retry = Retry::new("write", &self.options);
         loop {
-            match self.try_put(&next, expected_etag, &etag, retry.attempt > 0).await {
+            match self
+                .try_put(&next, expected_etag, &etag, retry.attempt > 0)
+                .await
+            {
                 Ok(r) => return Ok(r),
                 Err(e) => retry.failed(e).await?,
             }
@@ -664,6 +828,17 @@ impl SkillStore for PostgresStore {
         let mut retry = Retry::new("delete", &self.options);
         loop {
             match self.try_delete(id, expected_etag, retry.attempt > 0).await {
+                Ok(r) => return Ok(r),
+                Err(e) => retry.failed(e).await?,
+            }
+        }
+    }
+
+    async fn head(&self, id: &str) -> Result<SkillHead, StoreError> {
+        self.ensure_migrated().await?;
+        let mut retry = Retry::new("read", &self.options);
+        loop {
+            match self.try_head(id).await {
                 Ok(r) => return Ok(r),
                 Err(e) => retry.failed(e).await?,
             }
@@ -699,10 +874,22 @@ mod tests {
     #[tokio::test]
     async fn unreachable_database_does_not_fail_connect_but_ping_reports_unavailable() {
         // Port 1 on loopback: nothing listens there.
-        let opts = PostgresOptions { max_attempts: 2, initial_backoff: Duration::from_millis(1), ..Default::default() };
-        let store = PostgresStore::connect_with("postgres://lfd@127.0.0.1:1/lfd", opts).await.unwrap();
-        assert!(matches!(store.ping().await, Err(StoreError::Unavailable(_))));
-        assert!(matches!(store.get("x", None).await, Err(StoreError::Unavailable(_))));
+        let opts = PostgresOptions {
+            max_attempts: 2,
+            initial_backoff: Duration::from_millis(1),
+            ..Default::default()
+        };
+        let store = PostgresStore::connect_with("postgres://lfd@127.0.0.1:1/lfd", opts)
+            .await
+            .unwrap();
+        assert!(matches!(
+            store.ping().await,
+            Err(StoreError::Unavailable(_))
+        ));
+        assert!(matches!(
+            store.get("x", None).await,
+            Err(StoreError::Unavailable(_))
+        ));
     }
 
     #[test]
