@@ -89,12 +89,12 @@ pub async fn open_store(spec: &str) -> Result<Arc<dyn SkillStore>, ServeError> {
 }
 
 async fn open_postgres(url: &str) -> Result<Arc<dyn SkillStore>, ServeError> {
-    // HOOK(helper G): `lfd_store::postgres::PostgresStore::connect(url)`.
-    let _ = url;
-    Err(ServeError::Store(
-        "PostgreSQL store is not available in this build; use an embedded store path for --store"
-            .into(),
-    ))
+    // Does not fail when the database is down: the store reports UNAVAILABLE
+    // and health stays NOT_SERVING until it is reachable (issue 7).
+    let store = lfd_store::postgres::PostgresStore::connect(url)
+        .await
+        .map_err(|e| ServeError::Store(e.to_string()))?;
+    Ok(Arc::new(store))
 }
 
 /// A server running in the background.
