@@ -104,22 +104,20 @@ pub fn choose(table: &[CriterionScore], criterion: Criterion) -> Option<usize> {
 /// resolution of the demonstrations' own spread**.
 ///
 /// * The spread is the pooled per-coordinate standard deviation of the
-///   demonstrations about their per-phase mean,
-///   `sigma = sqrt(sum_{d,j,c} (x_dc(j) - mean_c(j))^2 / (D N dim))`.
+///   demonstrations about their per-phase mean path `m(j)`,
+///   `sigma = sqrt(sum_{d,j,c} (x_dc(j) - m_c(j))^2 / (D N dim))`.
 /// * Two equal Gaussians of standard deviation `sigma` can be told apart
 ///   (their mixture is bimodal) only when their centres are more than
-///   `2 sigma` apart. So each demonstration is thinned along its own path:
-///   a sample is kept when it lies at least `2 sigma` from the last kept one
-///   ([`resolvable_samples`]); the kept samples are the demonstration's
-///   independent observations of the skill's shape.
-/// * `n_eff` is the sum of the kept counts over demonstrations, clamped to
-///   `[2, n]`.
+///   `2 sigma` apart. The mean path is therefore thinned to points `2 sigma`
+///   apart ([`resolvable_samples`]): `B` resolvable places along the skill.
+/// * Each of the `D` demonstrations observes each of them once:
+///   `n_eff = D B`, clamped to `[2, n]` (so never more than the rows).
 ///
-/// The count tends to `path length / (2 sigma)` per demonstration as the
-/// resampling gets denser, so the criteria stop depending on the grid. With
-/// a single demonstration (or identical copies, `sigma = 0`) there is no
-/// spread: the demonstration counts as `N / tau` samples, `tau` being the
-/// integrated autocorrelation time of its first differences
+/// `B` tends to `1 + path length / (2 sigma)` and stops depending on the
+/// resampling density once the grid is finer than `2 sigma`. With a single
+/// demonstration (or identical copies, `sigma = 0`) there is no spread: the
+/// demonstration counts as `N / tau` samples, `tau` being the integrated
+/// autocorrelation time of its first differences
 /// ([`integrated_autocorrelation_time`], mean over coordinates, clamped to
 /// `[1, N]`).
 pub fn effective_sample_size(aligned: &crate::AlignedData) -> f64 {
@@ -131,28 +129,29 @@ pub fn effective_sample_size(aligned: &crate::AlignedData) -> f64 {
         return total.max(1.0);
     }
     let demo_rows = |d: usize| &aligned.rows[d * n_per..(d + 1) * n_per];
-    let sigma = if n_demos >= 2 {
-        let mut ss = 0.0;
-        for j in 0..n_per {
-            for c in 0..dim {
-                let mean =
-                    (0..n_demos).map(|e| demo_rows(e)[j][1 + c]).sum::<f64>() / n_demos as f64;
-                ss += (0..n_demos)
-                    .map(|e| (demo_rows(e)[j][1 + c] - mean).powi(2))
-                    .sum::<f64>();
-            }
+    // Per-phase mean path and the pooled per-coordinate spread about it.
+    let mean: Vec<Vec<f64>> = (0..n_per)
+        .map(|j| {
+            (0..dim)
+                .map(|c| (0..n_demos).map(|e| demo_rows(e)[j][1 + c]).sum::<f64>() / n_demos as f64)
+                .collect()
+        })
+        .collect();
+    let mut ss = 0.0;
+    for d in 0..n_demos {
+        for (row, m) in demo_rows(d).iter().zip(&mean) {
+            ss += (0..dim).map(|c| (row[1 + c] - m[c]).powi(2)).sum::<f64>();
         }
-        (ss / (n_demos * n_per * dim) as f64).sqrt()
-    } else {
-        0.0
-    };
-    let n_eff = if sigma > 0.0 && sigma.is_finite() {
-        (0..n_demos)
-            .map(|d| {
-                let path: Vec<&[f64]> = demo_rows(d).iter().map(|r| &r[1..]).collect();
-                resolvable_samples(&path, 2.0 * sigma) as f64
-            })
-            .sum::<f64>()
+    }
+    let sigma = (ss / (n_demos * n_per * dim) as f64).sqrt();
+    // Identical copies leave only rounding in `sigma`: treat as no spread.
+    let extent = mean
+        .iter()
+        .flatten()
+        .fold(0.0_f64, |acc, v| acc.max(v.abs()));
+    let n_eff = if sigma > 1e-12 * (1.0 + extent) && sigma.is_finite() {
+        let path: Vec<&[f64]> = mean.iter().map(|r| &r[..]).collect();
+        n_demos as f64 * resolvable_samples(&path, 2.0 * sigma)
     } else {
         // No spread to resolve against: one demonstration's worth of
         // samples, thinned by the correlation of its increments.
@@ -171,29 +170,42 @@ pub fn effective_sample_size(aligned: &crate::AlignedData) -> f64 {
     n_eff.clamp(2.0_f64.min(total), total)
 }
 
-/// Number of samples kept when `path` is thinned to a minimum spacing of
-/// `spacing`: the first sample is kept, then every sample whose Euclidean
-/// distance to the last kept one is at least `spacing`. Tends to
-/// `1 + length / spacing` for a path sampled densely enough, whatever the
-/// sampling rate. Every sample is kept when `spacing` is not positive.
-pub fn resolvable_samples(path: &[&[f64]], spacing: f64) -> usize {
-    let Some(first) = path.first() else {
-        return 0;
+/// Number of samples of `path` (a demonstration sampled evenly in phase)
+/// that lie `spacing` apart: `1 + (N - 1) / l*`, where `l*` is the smallest
+/// lag, in samples, at which the mean distance between samples `l` apart
+/// (`m(l) = mean_j |x(j + l) - x(j)|`) reaches `spacing`, interpolated
+/// linearly between integer lags (`m(0) = 0`). The lag is a phase interval,
+/// `l* / (N - 1)`, and `m` is an average over all start phases, so the count
+/// does not depend on how densely the path is sampled; white noise on the
+/// samples biases `m` by the same amount at every density instead of
+/// triggering extra samples as a greedy walk would. 1 when the path never
+/// moves `spacing` away from itself; `N` when `spacing` is not positive or
+/// neighbouring samples are already further apart.
+pub fn resolvable_samples(path: &[&[f64]], spacing: f64) -> f64 {
+    let n = path.len();
+    if n < 2 || spacing.is_nan() || spacing <= 0.0 {
+        return n as f64;
+    }
+    let dist = |a: &[f64], b: &[f64]| -> f64 {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y) * (x - y))
+            .sum::<f64>()
+            .sqrt()
     };
-    if !(spacing > 0.0) {
-        return path.len();
-    }
-    let s2 = spacing * spacing;
-    let mut last = *first;
-    let mut kept = 1;
-    for p in &path[1..] {
-        let d2: f64 = p.iter().zip(last).map(|(a, b)| (a - b) * (a - b)).sum();
-        if d2 >= s2 {
-            kept += 1;
-            last = p;
+    let mut prev = 0.0;
+    for lag in 1..n {
+        let m = (0..n - lag)
+            .map(|j| dist(path[j + lag], path[j]))
+            .sum::<f64>()
+            / (n - lag) as f64;
+        if m >= spacing {
+            let l_star = (lag - 1) as f64 + (spacing - prev) / (m - prev);
+            return (1.0 + (n - 1) as f64 / l_star).min(n as f64);
         }
+        prev = m;
     }
-    kept
+    1.0
 }
 
 /// Integrated autocorrelation time `tau = 1 + 2 sum_{l>=1} rho(l)` by Geyer's
@@ -277,5 +289,76 @@ mod tests {
         // A smooth series is strongly correlated.
         let smooth: Vec<f64> = (0..200).map(|i| (i as f64 / 30.0).sin()).collect();
         assert!(integrated_autocorrelation_time(&smooth) > 10.0);
+    }
+
+    #[test]
+    fn resolvable_samples_do_not_depend_on_the_sampling_density() {
+        // A unit segment thinned to spacing 0.1: 11 places, at any density.
+        for n in [101, 257, 1001, 4000] {
+            let pts: Vec<Vec<f64>> = (0..n)
+                .map(|i| vec![i as f64 / (n - 1) as f64, 0.0])
+                .collect();
+            let path: Vec<&[f64]> = pts.iter().map(|p| &p[..]).collect();
+            let b = resolvable_samples(&path, 0.1);
+            assert!((b - 11.0).abs() < 0.05, "n = {n}: {b}");
+            // No spacing: every sample counts.
+            assert_eq!(resolvable_samples(&path, 0.0), n as f64);
+            // Coarser than the spacing: capped at the samples.
+            let coarse: Vec<&[f64]> = path.iter().step_by((n - 1) / 4).copied().collect();
+            assert_eq!(resolvable_samples(&coarse, 0.1), coarse.len() as f64);
+            // Never moves that far: one place.
+            assert_eq!(resolvable_samples(&path, 2.0), 1.0);
+        }
+    }
+
+    fn aligned(demos: &[Vec<Vec<f64>>]) -> crate::AlignedData {
+        let n = demos[0].len();
+        crate::AlignedData {
+            rows: demos
+                .iter()
+                .flat_map(|d| {
+                    d.iter().enumerate().map(move |(j, p)| {
+                        let mut r = vec![j as f64 / (n - 1) as f64];
+                        r.extend(p);
+                        r
+                    })
+                })
+                .collect(),
+            dim: demos[0][0].len(),
+            duration: 1.0,
+            start: demos[0][0].clone(),
+            goal: demos[0][n - 1].clone(),
+            points_per_demo: n,
+            reference: 0,
+            dtw_costs: vec![0.0; demos.len()],
+        }
+    }
+
+    #[test]
+    fn n_eff_counts_places_resolvable_by_the_spread() {
+        // Three parallel unit segments, offsets -0.03, 0, +0.03 in y:
+        // sigma = sqrt(2 * 0.03^2 / (3 * 2)) = 0.0173, 2 sigma = 0.0346,
+        // 1 + 1 / 0.0346 = 29.9 places per demonstration, 89.6 in all,
+        // whatever the density (capped by the rows when coarser).
+        let make = |n: usize| {
+            let demos: Vec<Vec<Vec<f64>>> = [-0.03, 0.0, 0.03]
+                .iter()
+                .map(|&o| (0..n).map(|i| vec![i as f64 / (n - 1) as f64, o]).collect())
+                .collect();
+            effective_sample_size(&aligned(&demos))
+        };
+        let expected = 3.0 * (1.0 + 1.0 / (2.0 * (0.0018f64 / 6.0).sqrt()));
+        for n in [100, 400, 1000] {
+            assert!((make(n) - expected).abs() < 0.5, "n = {n}: {}", make(n));
+        }
+        assert_eq!(make(20), 60.0);
+        // Identical copies carry one demonstration's information.
+        let one: Vec<Vec<f64>> = (0..100)
+            .map(|i| vec![(i as f64 / 99.0).sin(), 0.5])
+            .collect();
+        let single = effective_sample_size(&aligned(std::slice::from_ref(&one)));
+        let copies = effective_sample_size(&aligned(&[one.clone(), one.clone(), one]));
+        assert_eq!(single, copies);
+        assert!((2.0..=100.0).contains(&single));
     }
 }
