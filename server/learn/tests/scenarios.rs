@@ -179,6 +179,25 @@ fn shape_kept_and_density_ignored(json: &str, name: &str) {
             m.report.samples,
             rms * 1e3
         );
+        if points != 400 {
+            // The README's criterion tables come from this output.
+            println!("| K | log-likelihood | BIC (n_eff) | AIC (n_eff) | textbook BIC (n) |");
+            for s in &m.report.table {
+                let textbook = lfd_learn::select::score(
+                    s.components,
+                    m.dim + 1,
+                    s.log_likelihood,
+                    m.report.samples,
+                    m.report.samples as f64,
+                    0,
+                    true,
+                );
+                println!(
+                    "| {} | {:.1} | {:.1} | {:.1} | {:.1} |",
+                    s.components, s.log_likelihood, s.bic, s.aic, textbook.bic
+                );
+            }
+        }
         assert!(k >= 3, "{name} N={points}: K = {k}");
         assert!(rms < 3e-3, "{name} N={points}: GMR RMS {rms} m");
         assert!(
