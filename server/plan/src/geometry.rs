@@ -169,6 +169,16 @@ macro_rules! dim_geometry {
                 }
             }
 
+            /// Signed distance between two obstacles (GJK/EPA).
+            pub(crate) fn signed_distance_to(&self, other: &Compiled) -> f64 {
+                let pos12 = self.iso.inverse() * other.iso;
+                match contact_support_map_support_map(&pos12, self.support(), other.support(), FAR)
+                {
+                    Some(c) => c.dist,
+                    None => FAR,
+                }
+            }
+
             /// Support function h(n) = max over the obstacle of x·n (world frame).
             pub(crate) fn support_value(&self, n: &V3) -> f64 {
                 let ln = self.iso.inverse_transform_vector(&v(n));
@@ -304,6 +314,15 @@ impl Geometry {
         match self {
             Geometry::D2(g) => g.signed_segment(a, b),
             Geometry::D3(g) => g.signed_segment(a, b),
+        }
+    }
+
+    /// Signed distance between two obstacles of the same dimension.
+    pub(crate) fn signed_distance_to(&self, other: &Geometry) -> f64 {
+        match (self, other) {
+            (Geometry::D2(a), Geometry::D2(b)) => a.signed_distance_to(b),
+            (Geometry::D3(a), Geometry::D3(b)) => a.signed_distance_to(b),
+            _ => FAR,
         }
     }
 

@@ -566,13 +566,13 @@ impl Ctx<'_, '_> {
             let p = V3::new(-t.y, t.x, 0.0);
             vec![p, -p]
         } else {
-            // orthonormal basis of the plane ⊥ t, 16 directions
+            // orthonormal basis of the plane ⊥ t, 12 directions
             let a = if t.x.abs() < 0.9 { V3::x() } else { V3::y() };
             let u = t.cross(&a).normalize();
             let w = t.cross(&u);
-            (0..16)
+            (0..12)
                 .map(|k| {
-                    let th = k as f64 * std::f64::consts::TAU / 16.0;
+                    let th = k as f64 * std::f64::consts::TAU / 12.0;
                     u * th.cos() + w * th.sin()
                 })
                 .collect()
@@ -644,15 +644,50 @@ fn adaptive(
     let mut prof: Vec<Vec<f64>> = vec![vec![0.0; n]; no];
     let mut height: Vec<f64> = vec![0.0; no];
     let mut x = reference.to_vec();
-    let compose = |push: &[Vec<f64>], dirs: &[Option<V3>], prof: &[Vec<f64>], x: &mut Vec<V3>| {
+    // obstacles closer to each other than two tools are passed on the same
+    // side: they share one push direction, and their displacements along it
+    // combine by the maximum (not the sum)
+    let mut group: Vec<usize> = (0..no).collect();
+    let close = 4.0 * ctx.r + 2.0 * planned;
+    for a in 0..no {
+        for b in a + 1..no {
+            let (ca, ra) = (ctx.scene[a].center, ctx.scene[a].radius);
+            let (cb, rb) = (ctx.scene[b].center, ctx.scene[b].radius);
+            if (ca - cb).norm() - ra - rb < close
+                && ctx.scene[a].geom.signed_distance_to(&ctx.scene[b].geom) < close
+            {
+                let (ga, gb) = (group[a], group[b]);
+                for gi in group.iter_mut() {
+                    if *gi == gb {
+                        *gi = ga;
+                    }
+                }
+            }
+        }
+    }
+    let mut gdir: Vec<Option<V3>> = vec![None; no];
+    let compose = |push: &[Vec<f64>],
+                   dirs: &[Option<V3>],
+                   gdir: &[Option<V3>],
+                   prof: &[Vec<f64>],
+                   x: &mut Vec<V3>| {
+        let mut gmax = vec![0.0f64; no];
         for j in 1..n - 1 {
+            gmax.iter_mut().for_each(|v| *v = 0.0);
             let mut d = V3::zeros();
             for o in 0..no {
-                let Some(dir) = dirs[o] else { continue };
+                if dirs[o].is_none() {
+                    continue;
+                }
                 let w = prof[o][j];
                 if w > 0.0 {
                     let s: f64 = (0..k).map(|i| h[j][i] * push[o][i]).sum();
-                    d += dir * (w * s);
+                    gmax[group[o]] = gmax[group[o]].max(w * s);
+                }
+            }
+            for o in 0..no {
+                if let Some(dir) = gdir[o] {
+                    d += dir * gmax[o];
                 }
             }
             x[j] = reference[j] + d;
@@ -711,7 +746,7 @@ fn adaptive(
         out
     };
     for _ in 0..tu.max_iterations {
-        compose(&push, &dirs, &prof, &mut x);
+        compose(&push, &dirs, &gdir, &prof, &mut x);
         let mut any = false;
         for (oi, o) in ctx.scene.iter().enumerate() {
             let mut worst: Option<(usize, f64, V3)> = None;
@@ -731,18 +766,29 @@ fn adaptive(
             let Some((j, c, nrm)) = worst else { continue };
             if dirs[oi].is_none() {
                 // across the path, to the side with the least to clear:
-                // minimise h_O(n) − p·n over the across directions
-                let a = j.saturating_sub(1);
-                let b = (j + 1).min(n - 1);
-                let t = reference[b] - reference[a];
-                let t = if t.norm() > 1e-12 {
-                    t.normalize()
+                // minimise the squared shifts over the across directions,
+                // for the whole group of close obstacles
+                let g = group[oi];
+                let dir = if let Some(d) = gdir[g] {
+                    d
                 } else {
-                    V3::x()
+                    let a = j.saturating_sub(1);
+                    let b = (j + 1).min(n - 1);
+                    let t = reference[b] - reference[a];
+                    let t = if t.norm() > 1e-12 {
+                        t.normalize()
+                    } else {
+                        V3::x()
+                    };
+                    let members: Vec<&SceneObstacle> = (0..no)
+                        .filter(|&q| group[q] == g)
+                        .map(|q| &ctx.scene[q])
+                        .collect();
+                    let d = best_direction(ctx, &members, &x, &t, goal_target).unwrap_or(nrm);
+                    // the group's direction lives at its root index
+                    gdir[g] = Some(d);
+                    d
                 };
-                let p = x[j];
-                let _ = p;
-                let dir = best_direction(ctx, o, &x, &t, goal_target).unwrap_or(nrm);
                 let (pr, tmax) = profile(ctx, o, &x, &dir, goal_target, &arc, fade);
                 dirs[oi] = Some(dir);
                 prof[oi] = pr;
@@ -767,7 +813,7 @@ fn adaptive(
                 if planned - c < tu.guard_residual {
                     continue;
                 }
-                let t = need_along(ctx, o, &x[j], &dir, goal_target, tmax);
+                let t = need_along(ctx, o, &x[j], &dir, goal_target, tmax, 26);
                 let dj: f64 = (0..k).map(|i| h[j][i] * push[oi][i]).sum();
                 if dj <= 1e-9 {
                     continue;
@@ -797,7 +843,7 @@ fn adaptive(
             break;
         }
     }
-    compose(&push, &dirs, &prof, &mut x);
+    compose(&push, &dirs, &gdir, &prof, &mut x);
     follow(ctx, &mut x);
     guard(ctx, &mut x);
     let moved: Vec<usize> = (0..k)
@@ -814,14 +860,20 @@ fn adaptive(
 }
 
 /// Push direction of one obstacle: among the directions across the path
-/// tangent `t` (both sides; in 2-D also tilted by ±22.5° and ±45° towards the
+/// tangent `t` (both sides; in 2-D also tilted by ±30° towards the
 /// tangent), the one whose straight shift of the path clears the obstacle
 /// with the least squared displacement Σ_j t_j².
-fn best_direction(ctx: &Ctx, o: &SceneObstacle, x: &[V3], t: &V3, target: f64) -> Option<V3> {
+fn best_direction(
+    ctx: &Ctx,
+    group: &[&SceneObstacle],
+    x: &[V3],
+    t: &V3,
+    target: f64,
+) -> Option<V3> {
     let mut cands = vec![];
     for a in ctx.across(t) {
         if ctx.dim == 2 {
-            for ang in [-45.0f64, -22.5, 0.0, 22.5, 45.0] {
+            for ang in [-30.0f64, 0.0, 30.0] {
                 let r = ang.to_radians();
                 cands.push((a * r.cos() + t * r.sin()).normalize());
             }
@@ -831,16 +883,27 @@ fn best_direction(ctx: &Ctx, o: &SceneObstacle, x: &[V3], t: &V3, target: f64) -
     }
     let near: Vec<&V3> = x
         .iter()
-        .filter(|p| o.point_lower_bound(p) - ctx.r < target)
-        .filter(|p| ctx.clearance(o, p).0 < target)
+        .filter(|p| {
+            group
+                .iter()
+                .any(|o| o.point_lower_bound(p) - ctx.r < target && ctx.clearance(o, p).0 < target)
+        })
         .collect();
     cands
         .into_iter()
         .map(|d| {
-            let tmax = o.geom.support_value(&d) + ctx.r + target + 1e-4;
             let cost: f64 = near
                 .iter()
-                .map(|p| need_along(ctx, o, p, &d, target, tmax).powi(2))
+                .map(|p| {
+                    group
+                        .iter()
+                        .map(|o| {
+                            let tmax = o.geom.support_value(&d) + ctx.r + target + 1e-4;
+                            need_along(ctx, o, p, &d, target, tmax, 14)
+                        })
+                        .fold(0.0, f64::max)
+                        .powi(2)
+                })
                 .sum();
             (cost, d)
         })
@@ -850,12 +913,20 @@ fn best_direction(ctx: &Ctx, o: &SceneObstacle, x: &[V3], t: &V3, target: f64) -
 
 /// Shift along `dir` that point `p` needs to reach clearance `target` from
 /// obstacle `o` (bisection: the clearance along a line is convex).
-fn need_along(ctx: &Ctx, o: &SceneObstacle, p: &V3, dir: &V3, target: f64, tmax: f64) -> f64 {
+fn need_along(
+    ctx: &Ctx,
+    o: &SceneObstacle,
+    p: &V3,
+    dir: &V3,
+    target: f64,
+    tmax: f64,
+    iters: usize,
+) -> f64 {
     if ctx.clearance(o, p).0 >= target {
         return 0.0;
     }
     let (mut lo, mut hi) = (0.0, (tmax - p.dot(dir)).max(0.0));
-    for _ in 0..40 {
+    for _ in 0..iters {
         let mid = 0.5 * (lo + hi);
         if ctx.clearance(o, &(p + dir * mid)).0 >= target {
             hi = mid
@@ -906,7 +977,7 @@ fn profile(
             if o.point_lower_bound(p) - ctx.r >= target {
                 0.0
             } else {
-                need_along(ctx, o, p, dir, target, tmax)
+                need_along(ctx, o, p, dir, target, tmax, 26)
             }
         })
         .collect();
