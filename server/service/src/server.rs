@@ -241,7 +241,7 @@ pub async fn serve_listener(
         .add_service(reflection)
         .add_service(skills);
     if let Some(a) = addr {
-        tracing::info!(%a, "lfd-server listening");
+        tracing::info!(addr = %a, "lfd-server listening");
     }
     let result = router
         .serve_with_incoming_shutdown(incoming, shutdown)
