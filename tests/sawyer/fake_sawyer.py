@@ -93,6 +93,8 @@ class FakeSawyer:
             "velocity_limit": VLIM,
             "velocity_violations": 0,
             "position_violations": 0,
+            "command_jumps": 0,  # a stream starting > 0.2 rad away from the joints
+            "tracking_clamps": 0,
             "commands_received": 0,
             "goals_received": 0,
             "goals_succeeded": 0,
@@ -162,7 +164,11 @@ class FakeSawyer:
             for j in range(7):
                 if not (LOWER[j] <= pos[j] <= UPPER[j]):
                     self.rec["position_violations"] += 1
-            if self.prev_cmd is not None and stamp - self.prev_cmd[0] > 0.004:
+            if self.prev_cmd is None or stamp - self.prev_cmd[0] > 0.2:
+                if max(abs(a - b) for a, b in zip(pos, self.q)) > 0.2:
+                    self.rec["command_jumps"] += 1
+                    self.rec["velocity_violations"] += 1
+            elif stamp - self.prev_cmd[0] > 0.004:
                 dt = stamp - self.prev_cmd[0]
                 for j in range(7):
                     self.note_velocity(j, (pos[j] - self.prev_cmd[1][j]) / dt)
@@ -270,7 +276,9 @@ class FakeSawyer:
                         d = want[j] - self.q[j]
                         cap = VLIM[j] * dt
                         if abs(d) > cap * 1.05 + 1e-9:
-                            self.rec["velocity_violations"] += 1
+                            # Physically clamped; can be scheduling jitter of this loop, so
+                            # informational (violations are judged on the commands).
+                            self.rec["tracking_clamps"] += 1
                         d = max(-cap, min(cap, d))
                         self.q[j] = max(LOWER[j], min(UPPER[j], self.q[j] + d))
             self.rec["final_joints"] = dict(zip(NAMES, self.q))

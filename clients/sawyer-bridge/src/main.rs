@@ -82,6 +82,10 @@ pub struct Args {
     /// Constrain only the tool axis (pointing down); rotation about it is free.
     #[arg(long)]
     pub free_yaw: bool,
+    /// Dry run: plan as if the robot were at these joints (7 numbers), prepending them
+    /// with a joint-space approach, as a live run does with the measured joints.
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub from_joints: Vec<f64>,
     /// Print the trajectory instead of moving the robot.
     #[arg(long)]
     pub dry_run: bool,
@@ -360,14 +364,14 @@ async fn run(args: &Args) -> anyhow::Result<()> {
         ..Default::default()
     };
     if args.dry_run {
+        let current = match args.from_joints.len() {
+            0 => None,
+            7 => Some(args.from_joints.as_slice()),
+            n => bail!("--from-joints takes 7 joint values, got {n}"),
+        };
+        let seed = current.unwrap_or(&lfd_kinematics::sawyer::NEUTRAL);
         let traj = plan::plan(
-            &chain,
-            &cartesian,
-            &rep.times,
-            yaw,
-            &lfd_kinematics::sawyer::NEUTRAL,
-            None,
-            &settings,
+            &chain, &cartesian, &rep.times, yaw, seed, current, &settings,
         )
         .map_err(|e| anyhow!(e))?;
         if args.json {

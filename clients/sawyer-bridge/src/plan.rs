@@ -145,10 +145,19 @@ fn point_velocities(q: &[Vec<f64>], dt: &[f64]) -> Vec<Vec<f64>> {
     v
 }
 
-/// Time parameterisation: segment durations at least the skill's own
-/// (`min_dt`), stretched until every joint's velocity and acceleration over
-/// every cubic Hermite segment stay within `vmax` / `amax`. Returns the times
-/// of the points and their velocities.
+/// Time parameterisation.
+///
+/// 1. Path parameter τ = the time the path takes at full speed: each segment
+///    lasts `Δτ = maxⱼ |Δqⱼ| / vmaxⱼ`, so a path speed `u = dτ/dt ≤ 1` keeps
+///    every joint within its velocity limit; `u` is also capped so that no
+///    segment is faster than the skill's own timing (`min_dt`).
+/// 2. A trapezoidal speed profile along τ (forward and backward passes, path
+///    acceleration ≤ min of `amaxⱼ / vmaxⱼ`), starting and ending at rest.
+/// 3. Safety net on the actual interpolant: if any cubic Hermite segment's peak
+///    velocity or acceleration exceeds a limit, all durations are stretched by
+///    the same factor, until none does.
+///
+/// Returns the times of the points and their velocities.
 pub fn time_parameterise(
     q: &[Vec<f64>],
     min_dt: &[f64],
@@ -159,31 +168,63 @@ pub fn time_parameterise(
     if n < 2 {
         return (vec![0.0; n], vec![vec![0.0; vmax.len()]; n]);
     }
-    let mut dt: Vec<f64> = (0..n - 1)
+    // Headroom for the difference between the profile and the Hermite interpolant.
+    let k_acc = 0.8
+        * (0..vmax.len())
+            .map(|j| amax[j] / vmax[j])
+            .fold(f64::INFINITY, f64::min);
+    let dtau: Vec<f64> = (0..n - 1)
         .map(|k| {
-            let by_v = (0..vmax.len())
+            (0..vmax.len())
                 .map(|j| (q[k + 1][j] - q[k][j]).abs() / vmax[j])
-                .fold(0.0, f64::max);
-            min_dt.get(k).copied().unwrap_or(0.0).max(by_v).max(1e-3)
+                .fold(0.0, f64::max)
         })
         .collect();
+    let cap: Vec<f64> = (0..n - 1)
+        .map(|k| {
+            let skill = min_dt.get(k).copied().unwrap_or(0.0);
+            if skill > 0.0 {
+                (0.95_f64).min(dtau[k] / skill)
+            } else {
+                0.95
+            }
+        })
+        .collect();
+    let mut u = vec![0.0_f64; n];
+    for k in 0..n - 1 {
+        u[k + 1] = cap[k].min((u[k] * u[k] + 2.0 * k_acc * dtau[k]).sqrt());
+        if k + 1 < n - 1 {
+            u[k + 1] = u[k + 1].min(cap[k + 1]);
+        }
+    }
+    u[n - 1] = 0.0;
+    for k in (0..n - 1).rev() {
+        u[k] = u[k].min((u[k + 1] * u[k + 1] + 2.0 * k_acc * dtau[k]).sqrt());
+    }
+    let mut dt: Vec<f64> = (0..n - 1)
+        .map(|k| {
+            let s = u[k] + u[k + 1];
+            let by_profile = if s > 1e-12 { 2.0 * dtau[k] / s } else { 0.0 };
+            by_profile
+                .max(min_dt.get(k).copied().unwrap_or(0.0))
+                .max(1e-3)
+        })
+        .collect();
+    // Safety net: one global stretch (keeps the profile's shape; velocities
+    // scale with 1/c, accelerations with 1/c²) until no segment exceeds a limit.
     let mut v = point_velocities(q, &dt);
-    for _ in 0..2000 {
-        let mut changed = false;
+    for _ in 0..50 {
+        let mut f: f64 = 1.0;
         for k in 0..n - 1 {
-            let mut f: f64 = 1.0;
             for j in 0..vmax.len() {
                 let (pv, pa) = hermite_peaks(q[k][j], q[k + 1][j], v[k][j], v[k + 1][j], dt[k]);
                 f = f.max(pv / vmax[j]).max((pa / amax[j]).sqrt());
             }
-            if f > 1.0 + 1e-9 {
-                dt[k] *= f.min(1.5) * 1.001;
-                changed = true;
-            }
         }
-        if !changed {
+        if f <= 1.0 + 1e-9 {
             break;
         }
+        dt.iter_mut().for_each(|d| *d *= f * 1.001);
         v = point_velocities(q, &dt);
     }
     let mut t = vec![0.0; n];
@@ -300,34 +341,6 @@ pub fn plan(
         }
     }
 
-    let mut min_dt: Vec<f64> = times.windows(2).map(|w| (w[1] - w[0]).max(0.0)).collect();
-    let mut n_prefix = 0;
-    if let Some(cur) = current {
-        // Joint-space approach from the current joints to the first waypoint.
-        let gap = cur
-            .iter()
-            .zip(&qs[0])
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f64::max);
-        let steps = ((gap / 0.05).ceil() as usize).max(1);
-        let approach: Vec<Vec<f64>> = (0..steps)
-            .map(|i| {
-                let s = i as f64 / steps as f64;
-                let s = s * s * (3.0 - 2.0 * s);
-                cur.iter()
-                    .zip(&qs[0])
-                    .map(|(a, b)| a + s * (b - a))
-                    .collect()
-            })
-            .collect();
-        n_prefix = approach.len();
-        let mut pre = vec![0.0; n_prefix];
-        pre.extend(min_dt);
-        min_dt = pre;
-        let mut all = approach;
-        all.extend(qs);
-        qs = all;
-    }
     let limits = chain.limits();
     let vmax: Vec<f64> = limits
         .iter()
@@ -337,18 +350,50 @@ pub fn plan(
         .iter()
         .map(|v| v * settings.accel_per_velocity)
         .collect();
+    let min_dt: Vec<f64> = times.windows(2).map(|w| (w[1] - w[0]).max(0.0)).collect();
+    let mut points: Vec<TrajPoint> = Vec::new();
+    if let Some(cur) = current {
+        // Joint-space approach from the current joints to the first waypoint,
+        // from rest to rest, then the skill.
+        let gap = cur
+            .iter()
+            .zip(&qs[0])
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        if gap > 1e-6 {
+            let steps = ((gap / 0.02).ceil() as usize).max(1);
+            let approach: Vec<Vec<f64>> = (0..=steps)
+                .map(|i| {
+                    let s = i as f64 / steps as f64;
+                    cur.iter()
+                        .zip(&qs[0])
+                        .map(|(a, b)| a + s * (b - a))
+                        .collect()
+                })
+                .collect();
+            let (t, v) = time_parameterise(&approach, &[], &vmax, &amax);
+            points.extend(approach.into_iter().zip(v).zip(t).map(
+                |((positions, velocities), time_from_start)| TrajPoint {
+                    positions,
+                    velocities,
+                    time_from_start,
+                },
+            ));
+        } else {
+            qs[0] = cur.to_vec();
+        }
+    }
+    // The approach ends at rest at q0, which is also the skill's first point.
+    let skip = usize::from(!points.is_empty());
+    let t_off = points.last().map(|p| p.time_from_start).unwrap_or(0.0);
     let (t, v) = time_parameterise(&qs, &min_dt, &vmax, &amax);
-    let points = qs
-        .into_iter()
-        .zip(v)
-        .zip(t)
-        .map(|((positions, velocities), time_from_start)| TrajPoint {
+    points.extend(qs.into_iter().zip(v).zip(t).skip(skip).map(
+        |((positions, velocities), time_from_start)| TrajPoint {
             positions,
             velocities,
-            time_from_start,
-        })
-        .collect();
-    let _ = n_prefix;
+            time_from_start: time_from_start + t_off,
+        },
+    ));
     Ok(JointTrajectory {
         joint_names: chain.joint_names(),
         points,
