@@ -55,7 +55,7 @@ fn main() {
                 1 => Shape::Box {
                     center: c,
                     half_extents: (0..dim).map(|_| rng.range(0.002, 0.012)).collect(),
-                    yaw: rng.range(-3.14, 3.14),
+                    yaw: rng.range(-std::f64::consts::PI, std::f64::consts::PI),
                     orientation: if dim == 3 {
                         let q = [
                             rng.range(-1.0, 1.0),
@@ -70,7 +70,7 @@ fn main() {
                 },
                 _ => {
                     let l = rng.range(0.005, 0.03);
-                    let a = rng.range(-3.14, 3.14);
+                    let a = rng.range(-std::f64::consts::PI, std::f64::consts::PI);
                     let mut d = vec![l * a.cos(), l * a.sin()];
                     if dim == 3 {
                         d.push(rng.range(-0.01, 0.01));

@@ -16,6 +16,7 @@
 //!    computed exactly (capsule of the segment vs obstacle with parry's
 //!    GJK/EPA, signed). Success requires clearance ≥ margin (1e-9 slack) and
 //!    the goal reached. A colliding path is never reported as a success.
+#![allow(clippy::needless_range_loop)] // index-heavy numerics read clearer with indices
 use crate::ellipse::{Ellipse, component_ellipses};
 use crate::geometry::{Geometry, V3};
 use crate::{Obstacle, PlanError};
@@ -182,6 +183,8 @@ pub struct Tuning {
     pub follow_range: f64,
     /// Passes of the final guard.
     pub guard_passes: usize,
+    /// Localisation weight min(1, t_j/D_j) (true) or t_j/T (false), see `weights`.
+    pub exact_weights: bool,
     /// Relative weight λ of the components' stiffness 1/σ² in the push (modified APF default law).
     pub stiffness: f64,
     /// The push loop leaves violations smaller than this to the final guard, metres.
@@ -216,6 +219,7 @@ impl Default for Tuning {
             end_blend: 0.15,
             follow_range: 1e-4,
             guard_passes: 12,
+            exact_weights: true,
             stiffness: 1e-3,
             guard_residual: 3e-4,
             apf_d0: 0.006,
@@ -447,7 +451,7 @@ pub fn reproduce_with(
         Method::Adaptive => {
             let h = phase_responsibilities(&model.gmm, &phases);
             let ell = component_ellipses(model.gmm.components(), params.confidence);
-            let (t, a, _) = adaptive(&ctx, &reference, &h, &ell, model.gmm.components());
+            let (t, a, _) = adaptive_best(&ctx, &reference, &h, &ell, model.gmm.components(), &start, &goal);
             (t, a, 0.0)
         }
         Method::ClassicApf => {
@@ -529,7 +533,7 @@ pub fn adjusted_gmm(
     };
     let h = phase_responsibilities(&model.gmm, &phases);
     let ell = component_ellipses(model.gmm.components(), params.confidence);
-    let (_, moved, dmu) = adaptive(&ctx, &reference, &h, &ell, model.gmm.components());
+    let (_, moved, dmu) = adaptive_best(&ctx, &reference, &h, &ell, model.gmm.components(), &start, &goal);
     let mut g = model.gmm.clone();
     for &i in &moved {
         let mut m = g.components()[i].mean.clone();
@@ -580,6 +584,21 @@ impl Ctx<'_, '_> {
     }
 }
 
+/// Runs [`adaptive`] with each obstacle on its own side first; if that path
+/// fails verification, again with close obstacles grouped onto one side
+/// (narrow passages whose fields would push against each other), keeping
+/// the better of the two (success first, then clearance).
+fn adaptive_best(ctx: &Ctx, reference: &[V3], h: &[Vec<f64>], ell: &[Ellipse], comps: &[lfd_learn::Component], start: &V3, goal: &V3) -> (Vec<V3>, Vec<usize>, Vec<V3>) {
+    let first = adaptive(ctx, reference, h, ell, comps, false);
+    let v1 = verify(ctx, &first.0, reference, start, goal, 0.0, vec![]);
+    if v1.success || ctx.scene.len() < 2 {
+        return first;
+    }
+    let second = adaptive(ctx, reference, h, ell, comps, true);
+    let v2 = verify(ctx, &second.0, reference, start, goal, 0.0, vec![]);
+    if (v2.success, v2.min_clearance) > (v1.success, v1.min_clearance) { second } else { first }
+}
+
 /// Adaptive method (see [`Method::Adaptive`]). Returns the path and the
 /// moved components.
 ///
@@ -600,6 +619,7 @@ fn adaptive(
     h: &[Vec<f64>],
     ell: &[Ellipse],
     comps: &[lfd_learn::Component],
+    grouping: bool,
 ) -> (Vec<V3>, Vec<usize>, Vec<V3>) {
     let n = reference.len();
     let k = comps.len();
@@ -610,7 +630,6 @@ fn adaptive(
     if no == 0 {
         return (reference.to_vec(), vec![], vec![V3::zeros(); k]);
     }
-    let debug = std::env::var_os("LFD_PLAN_DEBUG").is_some();
     // affected components per obstacle (sec. 4.3): ellipse within d_th of the grown obstacle
     let affected: Vec<Vec<bool>> = ctx
         .scene
@@ -642,18 +661,20 @@ fn adaptive(
     let mut push: Vec<Vec<f64>> = vec![vec![0.0; k]; no];
     let mut dirs: Vec<Option<V3>> = vec![None; no];
     let mut prof: Vec<Vec<f64>> = vec![vec![0.0; n]; no];
+    let mut needs: Vec<Vec<f64>> = vec![vec![0.0; n]; no];
     let mut height: Vec<f64> = vec![0.0; no];
     let mut x = reference.to_vec();
-    // obstacles closer to each other than two tools are passed on the same
+    // obstacles whose gap is narrower than 1.25 tool diameters (with the
+    // planned clearance on both sides) are passed on the same
     // side: they share one push direction, and their displacements along it
     // combine by the maximum (not the sum)
     let mut group: Vec<usize> = (0..no).collect();
-    let close = 4.0 * ctx.r + 2.0 * planned;
+    let close = 2.5 * (ctx.r + planned);
     for a in 0..no {
         for b in a + 1..no {
             let (ca, ra) = (ctx.scene[a].center, ctx.scene[a].radius);
             let (cb, rb) = (ctx.scene[b].center, ctx.scene[b].radius);
-            if (ca - cb).norm() - ra - rb < close
+            if grouping && (ca - cb).norm() - ra - rb < close
                 && ctx.scene[a].geom.signed_distance_to(&ctx.scene[b].geom) < close
             {
                 let (ga, gb) = (group[a], group[b]);
@@ -789,15 +810,15 @@ fn adaptive(
                     gdir[g] = Some(d);
                     d
                 };
-                let (pr, tmax) = profile(ctx, o, &x, &dir, goal_target, &arc, fade);
+                let (nd, tmax) = profile(ctx, o, &x, &dir, goal_target, &arc, fade);
                 dirs[oi] = Some(dir);
-                prof[oi] = pr;
+                needs[oi] = nd;
                 height[oi] = tmax;
-                push[oi] = solve(oi, &dir, &prof[oi], height[oi]);
+                let lsw = weights(&needs[oi], &[], tmax, false, &arc, fade);
+                push[oi] = solve(oi, &dir, &lsw, height[oi]);
+                let field: Vec<f64> = (0..n).map(|j| (0..k).map(|i| h[j][i] * push[oi][i]).sum()).collect();
+                prof[oi] = weights(&needs[oi], &field, tmax, tu.exact_weights, &arc, fade);
                 any = true;
-                if debug {
-                    eprintln!("obst {oi} dir {dir:?} height {tmax:.5} push {:?}", push[oi]);
-                }
                 continue;
             }
             if planned - c < tu.guard_residual {
@@ -805,39 +826,27 @@ fn adaptive(
             }
             let Some(dir) = dirs[oi] else { continue };
             any = true;
-            // raise the profile where the path still violates: the weight that
-            // adds the missing shift t_j along n_o at the current field value D_j
-            let mut raise: f64 = 1.0;
+            // add the missing shift t_j along n_o where the path still
+            // violates; lift the push when a weight would exceed 1
             let tmax = o.geom.support_value(&dir) + ctx.r + goal_target + 1e-4;
+            let mut field: Vec<f64> = (0..n).map(|j| (0..k).map(|i| h[j][i] * push[oi][i]).sum()).collect();
             for &(j, c) in &violating {
                 if planned - c < tu.guard_residual {
                     continue;
                 }
                 let t = need_along(ctx, o, &x[j], &dir, goal_target, tmax, 26);
-                let dj: f64 = (0..k).map(|i| h[j][i] * push[oi][i]).sum();
-                if dj <= 1e-9 {
-                    continue;
-                }
-                let want = (prof[oi][j] * dj + t) / dj;
-                if want > 1.0 {
-                    raise = raise.max(want);
-                }
-                let want = want.min(1.0);
-                if want > prof[oi][j] {
-                    spread(&mut prof[oi], j, want, &arc, fade);
-                }
+                // current localised displacement of this obstacle at j
+                needs[oi][j] = needs[oi][j].max(prof[oi][j] * field[j]) + t;
             }
-            if raise > 1.0 {
+            let raise = (0..n).filter(|&j| needs[oi][j] > 0.0).map(|j| needs[oi][j] / field[j].max(1e-9)).fold(1.0, f64::max);
+            if raise > 1.0 + 1e-9 {
                 let cap = 2.0 * (o.radius + ctx.r + planned + tu.window_buffer);
                 height[oi] = (height[oi] * raise).min(cap);
-                push[oi] = solve(oi, &dir, &prof[oi], height[oi]);
+                let lsw = weights(&needs[oi], &[], height[oi], false, &arc, fade);
+                push[oi] = solve(oi, &dir, &lsw, height[oi]);
+                field = (0..n).map(|j| (0..k).map(|i| h[j][i] * push[oi][i]).sum()).collect();
             }
-            if debug {
-                eprintln!(
-                    "obst {oi} worst {j} c {c:.5} raise {raise:.3} height {:.5}",
-                    height[oi]
-                );
-            }
+            prof[oi] = weights(&needs[oi], &field, height[oi], tu.exact_weights, &arc, fade);
         }
         if !any {
             break;
@@ -985,14 +994,35 @@ fn profile(
     if tm <= 0.0 {
         return (vec![0.0; n], 0.0);
     }
-    let p: Vec<f64> = need.iter().map(|t| t / tm).collect();
+    let _ = (arc, fade);
+    (need, tm)
+}
+
+/// Localisation weights from the needed shifts: w_j = min(1, t_j / D_j)
+/// (exact: the localised displacement equals the need where the adjusted
+/// reference moved far enough), or t_j / T (proportional), widened by the
+/// smoothstep envelope. The weights never exceed 1: the adjusted reference's
+/// change is only ever faded, never amplified.
+fn weights(need: &[f64], field: &[f64], height: f64, exact: bool, arc: &[f64], fade: f64) -> Vec<f64> {
+    let n = need.len();
+    let p: Vec<f64> = (0..n)
+        .map(|j| {
+            if need[j] <= 0.0 {
+                0.0
+            } else if exact && field[j] > 1e-9 {
+                (need[j] / field[j]).min(1.0)
+            } else {
+                (need[j] / height.max(1e-12)).min(1.0)
+            }
+        })
+        .collect();
     let mut out = p.clone();
     for j in 0..n {
         if p[j] > 0.0 {
             spread(&mut out, j, p[j], arc, fade);
         }
     }
-    (out, tm)
+    out
 }
 
 /// Following step (Eq. 28) with a short-range repulsion: each waypoint is
