@@ -18,8 +18,7 @@ use crate::ui::Ui;
 use crate::{MethodArg, rpc, scen};
 use anyhow::{Context, Result};
 use clap::Args;
-use lfd_learn::{ComponentChoice, GmmParams, TrainConfig};
-use lfd_plan::ReproduceParams;
+use lfd_learn::GmmParams;
 use serde_json::{Value, json};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -62,12 +61,12 @@ pub fn percentile(v: &mut [f64], q: f64) -> f64 {
 /// The fit workload's data matrix: one row `[t/T, x, y(, z)]` per sample.
 pub fn fit_rows(sc: &crate::scen::Scenario) -> Vec<Vec<f64>> {
     let mut rows = Vec::new();
-    for d in &sc.demonstrations {
-        let t = d.times();
-        let (t0, dur) = (t[0], d.duration());
-        for i in 0..d.len() {
-            let mut r = vec![(t[i] - t0) / dur];
-            r.extend_from_slice(d.position(i));
+    for (_, demo) in &sc.demonstrations {
+        let t0 = demo[0][0];
+        let dur = demo[demo.len() - 1][0] - t0;
+        for s in demo {
+            let mut r = vec![(s[0] - t0) / dur];
+            r.extend_from_slice(&s[1..]);
             rows.push(r);
         }
     }
@@ -76,7 +75,7 @@ pub fn fit_rows(sc: &crate::scen::Scenario) -> Vec<Vec<f64>> {
 
 fn bench_k(sc: &crate::scen::Scenario) -> usize {
     match &sc.train {
-        ComponentChoice::Fixed(k) => *k,
+        scen::TrainSpec::Components(k) => *k,
         _ => 6,
     }
 }
@@ -97,12 +96,18 @@ pub async fn run(a: &BenchArgs, ui: &Ui) -> Result<Value> {
         n_init: 1,
         seed: 0,
     };
-    ui.line(format!("bench: fit K={k} on {} samples x {} repeats", rows.len(), repeats));
+    ui.line(format!(
+        "bench: fit K={k} on {} samples x {} repeats",
+        rows.len(),
+        repeats
+    ));
     let mut times = Vec::new();
     let mut last = None;
     for _ in 0..repeats {
         let t0 = Instant::now();
-        let r = params.fit(&rows, &mut |_, _| {}).context("fit workload failed")?;
+        let r = params
+            .fit(&rows, &mut |_, _| {})
+            .context("fit workload failed")?;
         times.push(t0.elapsed().as_secs_f64());
         last = Some(r.1);
     }
@@ -116,12 +121,9 @@ pub async fn run(a: &BenchArgs, ui: &Ui) -> Result<Value> {
     });
 
     // gmr, on the skill trained as the scenario says
-    let demos = sc.demonstrations.clone();
-    let config = TrainConfig {
-        components: sc.train.clone(),
-        ..Default::default()
-    };
-    let model = lfd_learn::train(&demos, &config, &mut |_| {}).context("training the scenario's skill failed")?;
+    let demos = sc.demonstrations()?;
+    let model = lfd_learn::train(&demos, &sc.train_config(), &mut |_| {})
+        .context("training the scenario's skill failed")?;
     let steps = sc.steps.max(2);
     let phases: Vec<f64> = (0..steps).map(|i| i as f64 / (steps - 1) as f64).collect();
     let mut times = Vec::new();
@@ -134,15 +136,7 @@ pub async fn run(a: &BenchArgs, ui: &Ui) -> Result<Value> {
     let gmr = json!({"median_s": median(&mut times), "points": steps});
 
     // reproduce, no RPC
-    let rp = ReproduceParams {
-        start: sc.start.clone(),
-        goal: sc.goal.clone(),
-        obstacles: sc.obstacles.clone(),
-        tool_radius: sc.tool_radius,
-        margin: sc.margin,
-        steps,
-        ..Default::default()
-    };
+    let rp = sc.reproduce_params(lfd_plan::Method::Adaptive);
     let mut times = Vec::new();
     for _ in 0..repeats {
         let t0 = Instant::now();
@@ -245,16 +239,41 @@ pub fn table(v: &Value) -> String {
     s.push_str("| figure | value |\n|---|---|\n");
     s.push_str(&format!(
         "| fit (K={}, {} samples, {} iterations, mean LL {:.4}) | {} |\n",
-        v["fit"]["components"], v["fit"]["samples"], v["fit"]["iterations"],
-        v["fit"]["mean_log_likelihood"].as_f64().unwrap_or(f64::NAN), fmt_s(&v["fit"]["median_s"])
+        v["fit"]["components"],
+        v["fit"]["samples"],
+        v["fit"]["iterations"],
+        v["fit"]["mean_log_likelihood"].as_f64().unwrap_or(f64::NAN),
+        fmt_s(&v["fit"]["median_s"])
     ));
-    s.push_str(&format!("| GMR at {} points | {} |\n", v["gmr"]["points"], fmt_s(&v["gmr"]["median_s"])));
-    s.push_str(&format!("| reproduce, {} obstacles, no RPC | {} |\n", v["reproduce"]["obstacles"], fmt_s(&v["reproduce"]["median_s"])));
+    s.push_str(&format!(
+        "| GMR at {} points | {} |\n",
+        v["gmr"]["points"],
+        fmt_s(&v["gmr"]["median_s"])
+    ));
+    s.push_str(&format!(
+        "| reproduce, {} obstacles, no RPC | {} |\n",
+        v["reproduce"]["obstacles"],
+        fmt_s(&v["reproduce"]["median_s"])
+    ));
     if v.get("rpc").is_some() {
-        s.push_str(&format!("| Reproduce RPC p50 ({} clients) | {} |\n", v["rpc"]["clients"], fmt_s(&v["rpc"]["p50_s"])));
-        s.push_str(&format!("| Reproduce RPC p99 | {} |\n", fmt_s(&v["rpc"]["p99_s"])));
-        s.push_str(&format!("| Reproduce RPC throughput | {:.0} req/s |\n", v["rpc"]["throughput_per_s"].as_f64().unwrap_or(0.0)));
-        s.push_str(&format!("| empty RPC (health Check) p50 / p99 | {} / {} |\n", fmt_s(&v["empty_rpc"]["p50_s"]), fmt_s(&v["empty_rpc"]["p99_s"])));
+        s.push_str(&format!(
+            "| Reproduce RPC p50 ({} clients) | {} |\n",
+            v["rpc"]["clients"],
+            fmt_s(&v["rpc"]["p50_s"])
+        ));
+        s.push_str(&format!(
+            "| Reproduce RPC p99 | {} |\n",
+            fmt_s(&v["rpc"]["p99_s"])
+        ));
+        s.push_str(&format!(
+            "| Reproduce RPC throughput | {:.0} req/s |\n",
+            v["rpc"]["throughput_per_s"].as_f64().unwrap_or(0.0)
+        ));
+        s.push_str(&format!(
+            "| empty RPC (health Check) p50 / p99 | {} / {} |\n",
+            fmt_s(&v["empty_rpc"]["p50_s"]),
+            fmt_s(&v["empty_rpc"]["p99_s"])
+        ));
     }
     s
 }

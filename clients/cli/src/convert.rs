@@ -90,37 +90,15 @@ pub fn response_to_domain(r: &pb::ReproduceResponse) -> (Reproduction, (f64, f64
 }
 
 fn num(x: f64) -> Value {
-    // JSON has no infinities: an obstacle-free scene reports no finite
-    // clearance; we print a large finite sentinel-free value by using null.
-    serde_json::Number::from_f64(x).map(Value::Number).unwrap_or(Value::Null)
+    serde_json::Number::from_f64(x)
+        .map(Value::Number)
+        .unwrap_or(Value::Null)
 }
 
-fn wp_json(w: &[Waypoint]) -> Value {
-    Value::Array(
-        w.iter()
-            .map(|w| json!({"t": num(w.t), "position": w.position.iter().map(|&x| num(x)).collect::<Vec<_>>()}))
-            .collect(),
-    )
-}
-
-/// The CONTRACTS §4 "Reproduction result" document: the single place it is built.
+/// The CONTRACTS §4 "Reproduction result" document. Built in one place,
+/// `lfd_plan::scenario::reproduction_json`, for every path of the CLI.
 pub fn reproduction_json(r: &Reproduction, train_s: f64, reproduce_s: f64) -> Value {
-    let v = &r.verification;
-    json!({
-        "trajectory": wp_json(&r.trajectory),
-        "reference": wp_json(&r.reference),
-        "verification": {
-            "success": v.success,
-            "min_clearance": num(v.min_clearance),
-            "goal_error": num(v.goal_error),
-            "max_deviation": num(v.max_deviation),
-            "rms_deviation": num(v.rms_deviation),
-            "adjusted_components": v.adjusted_components,
-            "reason": v.reason.clone().unwrap_or_default(),
-            "clearances": v.clearances.iter().map(|c| json!({"obstacle_id": c.obstacle_id, "clearance": num(c.clearance)})).collect::<Vec<_>>(),
-        },
-        "timing": {"train_s": num(train_s), "reproduce_s": num(reproduce_s)},
-    })
+    lfd_plan::scenario::reproduction_json(r, train_s, reproduce_s)
 }
 
 fn state_name(s: i32) -> &'static str {

@@ -34,13 +34,6 @@ pub struct DemoFile {
     pub values: Vec<Vec<f64>>,
 }
 
-impl DemoFile {
-    /// Spatial dimension for task-space files (number of value columns).
-    pub fn dim(&self) -> usize {
-        self.columns.len()
-    }
-}
-
 /// Reads and parses one demonstration file.
 pub fn read(path: &Path) -> Result<DemoFile> {
     let text = std::fs::read_to_string(path)
@@ -91,7 +84,10 @@ pub fn parse(file: &str, id: &str, text: &str) -> Result<DemoFile> {
     for w in &wanted {
         match find(w) {
             Some(c) => cols.push(c),
-            None => bail!("{file}:1: missing column '{w}' (header is '{}')", names.join(",")),
+            None => bail!(
+                "{file}:1: missing column '{w}' (header is '{}')",
+                names.join(",")
+            ),
         }
     }
     for (i, n) in names.iter().enumerate() {
@@ -127,7 +123,11 @@ pub fn parse(file: &str, id: &str, text: &str) -> Result<DemoFile> {
                 )
             })?;
             if !v.is_finite() {
-                bail!("{file}:{line}:{}: '{s}' in column '{}' is not finite", c + 1, names[c]);
+                bail!(
+                    "{file}:{line}:{}: '{s}' in column '{}' is not finite",
+                    c + 1,
+                    names[c]
+                );
             }
             Ok(v)
         };
@@ -145,7 +145,10 @@ pub fn parse(file: &str, id: &str, text: &str) -> Result<DemoFile> {
         values.push(row);
     }
     if times.len() < 2 {
-        bail!("{file}: {} samples; a demonstration needs at least 2 (more is better)", times.len());
+        bail!(
+            "{file}: {} samples; a demonstration needs at least 2 (more is better)",
+            times.len()
+        );
     }
     Ok(DemoFile {
         id: id.to_string(),
@@ -171,7 +174,7 @@ mod tests {
     #[test]
     fn parses_3d_and_joint_space() {
         let d = parse("a.csv", "a", "t,x,y,z\n0,1,2,3\n1,1,2,3\n").unwrap();
-        assert_eq!(d.dim(), 3);
+        assert_eq!(d.columns.len(), 3);
         let j = parse(
             "j.csv",
             "j",
@@ -184,16 +187,22 @@ mod tests {
 
     #[test]
     fn bad_number_names_file_line_and_column() {
-        let e = parse("demo.csv", "d", "t,x,y\n0,0,0\n0.1,abc,0\n").unwrap_err().to_string();
+        let e = parse("demo.csv", "d", "t,x,y\n0,0,0\n0.1,abc,0\n")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("demo.csv:3:2"), "{e}");
         assert!(e.contains("'x'"), "{e}");
     }
 
     #[test]
     fn non_increasing_time_and_unknown_column_are_errors() {
-        let e = parse("d.csv", "d", "t,x,y\n0,0,0\n0,1,1\n").unwrap_err().to_string();
+        let e = parse("d.csv", "d", "t,x,y\n0,0,0\n0,1,1\n")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("d.csv:3"), "{e}");
-        let e = parse("d.csv", "d", "t,x,y,w\n0,0,0,0\n").unwrap_err().to_string();
+        let e = parse("d.csv", "d", "t,x,y,w\n0,0,0,0\n")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("unknown column 'w'"), "{e}");
         let e = parse("d.csv", "d", "t,x\n0,0\n").unwrap_err().to_string();
         assert!(e.contains("missing column 'y'"), "{e}");

@@ -15,7 +15,6 @@ mod inproc;
 mod plot;
 mod rpc;
 mod scen;
-mod scen_local;
 mod ui;
 
 use anyhow::{Context, Result, bail};
@@ -30,7 +29,11 @@ use ui::Ui;
 pub const DEFAULT_SERVER: &str = "http://127.0.0.1:50051";
 
 #[derive(Parser, Debug)]
-#[command(name = "lfd", version, about = "Client of the lfd skill service: skills, demonstrations, training, collision-free reproduction, scenarios, benchmarks, plots.")]
+#[command(
+    name = "lfd",
+    version,
+    about = "Client of the lfd skill service: skills, demonstrations, training, collision-free reproduction, scenarios, benchmarks, plots."
+)]
 struct Cli {
     /// Server address [default: http://127.0.0.1:50051]
     #[arg(long, global = true, env = "LFD_SERVER", value_name = "URL")]
@@ -155,10 +158,13 @@ impl MethodArg {
 }
 
 fn parse_point(s: &str) -> std::result::Result<Vec<f64>, String> {
-    let v: std::result::Result<Vec<f64>, _> = s.split(',').map(|p| p.trim().parse::<f64>()).collect();
+    let v: std::result::Result<Vec<f64>, _> =
+        s.split(',').map(|p| p.trim().parse::<f64>()).collect();
     match v {
         Ok(v) if (2..=3).contains(&v.len()) && v.iter().all(|x| x.is_finite()) => Ok(v),
-        _ => Err(format!("'{s}' is not a point; write x,y or x,y,z in metres")),
+        _ => Err(format!(
+            "'{s}' is not a point; write x,y or x,y,z in metres"
+        )),
     }
 }
 
@@ -304,15 +310,23 @@ async fn run(cli: Cli) -> Result<()> {
                     if cli.json {
                         print_json(&skill_json(&s));
                     } else {
-                        println!("created {} (dimension {}, revision {})", s.name, s.dimension, s.revision);
+                        println!(
+                            "created {} (dimension {}, revision {})",
+                            s.name, s.dimension, s.revision
+                        );
                     }
                 }
                 SkillCmd::List => {
                     let skills = rpc::list(&mut client).await?;
                     if cli.json {
-                        print_json(&json!({"skills": skills.iter().map(skill_json).collect::<Vec<_>>()}));
+                        print_json(
+                            &json!({"skills": skills.iter().map(skill_json).collect::<Vec<_>>()}),
+                        );
                     } else {
-                        println!("{:<32} {:>3} {:>9} {:>10} {:>5}", "NAME", "DIM", "REVISION", "STATE", "DEMOS");
+                        println!(
+                            "{:<32} {:>3} {:>9} {:>10} {:>5}",
+                            "NAME", "DIM", "REVISION", "STATE", "DEMOS"
+                        );
                         for s in &skills {
                             println!(
                                 "{:<32} {:>3} {:>9} {:>10} {:>5}",
@@ -333,13 +347,20 @@ async fn run(cli: Cli) -> Result<()> {
                         let j = skill_json(&s);
                         println!(
                             "{}  dimension {}  revision {}  etag {}  state {}",
-                            s.name, s.dimension, s.revision, s.etag, j["state"].as_str().unwrap_or("")
+                            s.name,
+                            s.dimension,
+                            s.revision,
+                            s.etag,
+                            j["state"].as_str().unwrap_or("")
                         );
                         if !s.description.is_empty() {
                             println!("  {}", s.description);
                         }
                         for d in &s.demonstrations {
-                            println!("  demo {:<24} {:>6} samples {:>8.3} s", d.id, d.samples, d.duration);
+                            println!(
+                                "  demo {:<24} {:>6} samples {:>8.3} s",
+                                d.id, d.samples, d.duration
+                            );
                         }
                         if let Some(r) = &s.training_report {
                             print!("{}", rpc::report_table(r));
@@ -357,7 +378,10 @@ async fn run(cli: Cli) -> Result<()> {
             }
         }
         Cmd::Demo(DemoCmd::Upload { name, files }) => {
-            let demos = files.iter().map(|f| demo_csv::read(f)).collect::<Result<Vec<_>>>()?;
+            let demos = files
+                .iter()
+                .map(|f| demo_csv::read(f))
+                .collect::<Result<Vec<_>>>()?;
             let mut client = rpc::connect(&url()).await?;
             let r = rpc::upload(&mut client, &ui, &name, &demos).await?;
             if cli.json {
@@ -439,7 +463,10 @@ async fn run(cli: Cli) -> Result<()> {
                 }
             };
             if let Some(p) = &plot {
-                plot::write(p, &plot::Figure::from_parts(Some(&sc), model.as_ref(), Some(&repro), 2.0))?;
+                plot::write(
+                    p,
+                    &plot::Figure::from_parts(Some(&sc), model.as_ref(), Some(&repro), 2.0),
+                )?;
                 ui.line(format!("wrote {}", p.display()));
             }
             if cli.json {
@@ -474,11 +501,18 @@ async fn run(cli: Cli) -> Result<()> {
                 let (repro, _, model) = out?;
                 plot::Figure::from_parts(Some(&sc), model.as_ref(), Some(&repro), a.confidence)
             } else {
-                let name = a.name.clone().context("give a skill NAME or --scenario FILE")?;
+                let name = a
+                    .name
+                    .clone()
+                    .context("give a skill NAME or --scenario FILE")?;
                 let mut client = rpc::connect(&url()).await?;
                 let skill = rpc::get(&mut client, &name).await?;
                 let Some(model) = skill.model.clone() else {
-                    bail!("skill {} is not trained; run `lfd train {}` first", skill.name, short_name(&skill.name));
+                    bail!(
+                        "skill {} is not trained; run `lfd train {}` first",
+                        skill.name,
+                        short_name(&skill.name)
+                    );
                 };
                 let obstacles = match &a.obstacles {
                     Some(p) => scen::load_obstacles(p)?,
@@ -495,7 +529,8 @@ async fn run(cli: Cli) -> Result<()> {
                     .await?
                     .into_inner();
                 let (repro, _) = response_to_domain(&r);
-                let mut fig = plot::Figure::from_parts(None, Some(&model), Some(&repro), a.confidence);
+                let mut fig =
+                    plot::Figure::from_parts(None, Some(&model), Some(&repro), a.confidence);
                 fig.set_obstacles(&obstacles);
                 fig.title = short_name(&skill.name).to_string();
                 fig
@@ -529,7 +564,11 @@ fn print_summary(r: &lfd_plan::Reproduction, reproduce_s: f64) {
         reproduce_s * 1e3,
     );
     for c in &v.clearances {
-        println!("  clearance to {:<12} {:.3} mm", c.obstacle_id, c.clearance * 1e3);
+        println!(
+            "  clearance to {:<12} {:.3} mm",
+            c.obstacle_id,
+            c.clearance * 1e3
+        );
     }
     if let Some(reason) = &v.reason {
         println!("  reason: {reason}");

@@ -4,8 +4,8 @@
 //! φ of the largest eigenvector), the unadjusted GMR reference, the
 //! reproduction and the obstacles. PNG is rendered from the same SVG with
 //! resvg. 3-D scenes are drawn as their x-y projection.
-use anyhow::{Context, Result, bail};
 use crate::scen::Scenario;
+use anyhow::{Context, Result, bail};
 use lfd_plan::{Obstacle, Reproduction, Shape};
 use lfd_proto::v1 as pb;
 use std::fmt::Write as _;
@@ -60,7 +60,11 @@ pub fn component_ellipse(c: &pb::Component, dim: usize, confidence: f64) -> Opti
     if c.mean.len() != n || c.covariance.len() != n * n {
         return None;
     }
-    let (a, b, d) = (c.covariance[n + 1], c.covariance[n + 2], c.covariance[2 * n + 2]);
+    let (a, b, d) = (
+        c.covariance[n + 1],
+        c.covariance[n + 2],
+        c.covariance[2 * n + 2],
+    );
     // Eigenvalues of [[a, b], [b, d]].
     let tr = 0.5 * (a + d);
     let disc = (0.25 * (a - d).powi(2) + b * b).sqrt();
@@ -75,7 +79,12 @@ pub fn component_ellipse(c: &pb::Component, dim: usize, confidence: f64) -> Opti
 
 impl Figure {
     /// Builds a figure from whatever is available.
-    pub fn from_parts(sc: Option<&Scenario>, model: Option<&pb::Model>, repro: Option<&Reproduction>, confidence: f64) -> Self {
+    pub fn from_parts(
+        sc: Option<&Scenario>,
+        model: Option<&pb::Model>,
+        repro: Option<&Reproduction>,
+        confidence: f64,
+    ) -> Self {
         let mut f = Figure {
             confidence,
             ..Default::default()
@@ -86,7 +95,7 @@ impl Figure {
             f.demos = sc
                 .demonstrations
                 .iter()
-                .map(|d| (0..d.len()).map(|i| xy(d.position(i))).collect())
+                .map(|(_, rows)| rows.iter().map(|r| xy(&r[1..])).collect())
                 .collect();
             f.obstacles = sc.obstacles.clone();
         }
@@ -133,9 +142,14 @@ impl Figure {
         for o in &self.obstacles {
             match &o.shape {
                 Shape::Sphere { center, radius } => add(xy(center), *radius),
-                Shape::Box { center, half_extents, .. } => {
-                    add(xy(center), half_extents.iter().map(|h| h * h).sum::<f64>().sqrt())
-                }
+                Shape::Box {
+                    center,
+                    half_extents,
+                    ..
+                } => add(
+                    xy(center),
+                    half_extents.iter().map(|h| h * h).sum::<f64>().sqrt(),
+                ),
                 Shape::Capsule { a, b, radius } => {
                     add(xy(a), *radius);
                     add(xy(b), *radius);
@@ -176,7 +190,11 @@ impl Figure {
             r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{h}" viewBox="0 0 {W} {h}" font-family="DejaVu Sans, Arial, sans-serif">"#,
             h = W + 40.0
         );
-        let _ = writeln!(o, r#"<rect x="0" y="0" width="{W}" height="{}" fill="white"/>"#, W + 40.0);
+        let _ = writeln!(
+            o,
+            r#"<rect x="0" y="0" width="{W}" height="{}" fill="white"/>"#,
+            W + 40.0
+        );
         // Frame and ticks (millimetres).
         let _ = writeln!(
             o,
@@ -187,12 +205,27 @@ impl Figure {
         for k in 0..2 {
             let mut v = (lo[k] / step).ceil() * step;
             while v <= hi[k] {
-                let (x, y) = if k == 0 { px([v, lo[1]]) } else { px([lo[0], v]) };
+                let (x, y) = if k == 0 {
+                    px([v, lo[1]])
+                } else {
+                    px([lo[0], v])
+                };
                 let label = format!("{:.0}", v * 1e3);
                 if k == 0 {
-                    let _ = writeln!(o, r##"<line x1="{x:.1}" y1="{y:.1}" x2="{x:.1}" y2="{:.1}" stroke="#888"/><text x="{x:.1}" y="{:.1}" font-size="12" text-anchor="middle" fill="#444">{label}</text>"##, y + 5.0, y + 20.0);
+                    let _ = writeln!(
+                        o,
+                        r##"<line x1="{x:.1}" y1="{y:.1}" x2="{x:.1}" y2="{:.1}" stroke="#888"/><text x="{x:.1}" y="{:.1}" font-size="12" text-anchor="middle" fill="#444">{label}</text>"##,
+                        y + 5.0,
+                        y + 20.0
+                    );
                 } else {
-                    let _ = writeln!(o, r##"<line x1="{x:.1}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="#888"/><text x="{:.1}" y="{:.1}" font-size="12" text-anchor="end" fill="#444">{label}</text>"##, x - 5.0, x - 8.0, y + 4.0);
+                    let _ = writeln!(
+                        o,
+                        r##"<line x1="{x:.1}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="#888"/><text x="{:.1}" y="{:.1}" font-size="12" text-anchor="end" fill="#444">{label}</text>"##,
+                        x - 5.0,
+                        x - 8.0,
+                        y + 4.0
+                    );
                 }
                 v += step;
             }
@@ -202,22 +235,45 @@ impl Figure {
             r##"<text x="{:.1}" y="{:.1}" font-size="13" text-anchor="middle" fill="#444">x (mm){}</text>"##,
             W / 2.0,
             W - M + 38.0,
-            if self.projected { " — x-y projection of a 3-D scene" } else { "" }
+            if self.projected {
+                " — x-y projection of a 3-D scene"
+            } else {
+                ""
+            }
         );
-        let _ = writeln!(o, r##"<text x="16" y="{:.1}" font-size="13" fill="#444" transform="rotate(-90 16 {:.1})" text-anchor="middle">y (mm)</text>"##, W / 2.0, W / 2.0);
+        let _ = writeln!(
+            o,
+            r##"<text x="16" y="{:.1}" font-size="13" fill="#444" transform="rotate(-90 16 {:.1})" text-anchor="middle">y (mm)</text>"##,
+            W / 2.0,
+            W / 2.0
+        );
         // Clip the drawing to the frame.
-        let _ = writeln!(o, r#"<defs><clipPath id="frame"><rect x="{M}" y="{M}" width="{w}" height="{w}"/></clipPath></defs><g clip-path="url(#frame)">"#, w = W - 2.0 * M);
+        let _ = writeln!(
+            o,
+            r#"<defs><clipPath id="frame"><rect x="{M}" y="{M}" width="{w}" height="{w}"/></clipPath></defs><g clip-path="url(#frame)">"#,
+            w = W - 2.0 * M
+        );
         // Obstacles.
         for ob in &self.obstacles {
-            let style = r##"fill="#d62728" fill-opacity="0.35" stroke="#a01010" stroke-width="1.5""##;
+            let style =
+                r##"fill="#d62728" fill-opacity="0.35" stroke="#a01010" stroke-width="1.5""##;
             let label_at: P2;
             match &ob.shape {
                 Shape::Sphere { center, radius } => {
                     let (x, y) = px(xy(center));
-                    let _ = writeln!(o, r#"<circle cx="{x:.2}" cy="{y:.2}" r="{:.2}" {style}/>"#, radius * s);
+                    let _ = writeln!(
+                        o,
+                        r#"<circle cx="{x:.2}" cy="{y:.2}" r="{:.2}" {style}/>"#,
+                        radius * s
+                    );
                     label_at = xy(center);
                 }
-                Shape::Box { center, half_extents, yaw, orientation } => {
+                Shape::Box {
+                    center,
+                    half_extents,
+                    yaw,
+                    orientation,
+                } => {
                     let corners = box_corners_xy(center, half_extents, *yaw, *orientation);
                     let hull = convex_hull(&corners);
                     let _ = writeln!(o, r#"<polygon points="{}" {style}/>"#, poly(&hull));
@@ -226,7 +282,11 @@ impl Figure {
                 Shape::Capsule { a, b, radius } => {
                     let (x1, y1) = px(xy(a));
                     let (x2, y2) = px(xy(b));
-                    let _ = writeln!(o, r##"<line x1="{x1:.2}" y1="{y1:.2}" x2="{x2:.2}" y2="{y2:.2}" stroke="#d62728" stroke-opacity="0.45" stroke-width="{:.2}" stroke-linecap="round"/>"##, 2.0 * radius * s);
+                    let _ = writeln!(
+                        o,
+                        r##"<line x1="{x1:.2}" y1="{y1:.2}" x2="{x2:.2}" y2="{y2:.2}" stroke="#d62728" stroke-opacity="0.45" stroke-width="{:.2}" stroke-linecap="round"/>"##,
+                        2.0 * radius * s
+                    );
                     label_at = [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0];
                 }
                 Shape::ConvexHull { points } => {
@@ -234,17 +294,29 @@ impl Figure {
                     let hull = convex_hull(&pts);
                     let _ = writeln!(o, r#"<polygon points="{}" {style}/>"#, poly(&hull));
                     let n = pts.len().max(1) as f64;
-                    label_at = [pts.iter().map(|p| p[0]).sum::<f64>() / n, pts.iter().map(|p| p[1]).sum::<f64>() / n];
+                    label_at = [
+                        pts.iter().map(|p| p[0]).sum::<f64>() / n,
+                        pts.iter().map(|p| p[1]).sum::<f64>() / n,
+                    ];
                 }
             }
             let (x, y) = px(label_at);
-            let _ = writeln!(o, r##"<text x="{x:.1}" y="{:.1}" font-size="12" text-anchor="middle" fill="#600">{}</text>"##, y + 4.0, xml(&ob.id));
+            let _ = writeln!(
+                o,
+                r##"<text x="{x:.1}" y="{:.1}" font-size="12" text-anchor="middle" fill="#600">{}</text>"##,
+                y + 4.0,
+                xml(&ob.id)
+            );
         }
         // Ellipses.
         for (i, e) in self.ellipses.iter().enumerate() {
             let (x, y) = px(e.center);
             let adj = self.adjusted.contains(&i);
-            let (fill, stroke) = if adj { ("#ff7f0e", "#c05000") } else { ("#1f77b4", "#1f4f84") };
+            let (fill, stroke) = if adj {
+                ("#ff7f0e", "#c05000")
+            } else {
+                ("#1f77b4", "#1f4f84")
+            };
             let _ = writeln!(
                 o,
                 r#"<ellipse cx="{x:.2}" cy="{y:.2}" rx="{:.2}" ry="{:.2}" transform="rotate({:.3} {x:.2} {y:.2})" fill="{fill}" fill-opacity="0.18" stroke="{stroke}" stroke-width="1.2"/>"#,
@@ -252,21 +324,49 @@ impl Figure {
                 (e.axes[1] * s).max(0.5),
                 -e.angle.to_degrees()
             );
-            let _ = writeln!(o, r#"<text x="{x:.1}" y="{:.1}" font-size="11" text-anchor="middle" fill="{stroke}">{i}</text>"#, y - 4.0);
+            let _ = writeln!(
+                o,
+                r#"<text x="{x:.1}" y="{:.1}" font-size="11" text-anchor="middle" fill="{stroke}">{i}</text>"#,
+                y - 4.0
+            );
         }
         // Demonstrations.
         for d in &self.demos {
-            let _ = writeln!(o, r##"<polyline points="{}" fill="none" stroke="#7f7f7f" stroke-width="1" stroke-opacity="0.8"/>"##, poly(d));
+            let _ = writeln!(
+                o,
+                r##"<polyline points="{}" fill="none" stroke="#7f7f7f" stroke-width="1" stroke-opacity="0.8"/>"##,
+                poly(d)
+            );
         }
         if !self.reference.is_empty() {
-            let _ = writeln!(o, r##"<polyline points="{}" fill="none" stroke="#000" stroke-width="1.6" stroke-dasharray="6 4"/>"##, poly(&self.reference));
+            let _ = writeln!(
+                o,
+                r##"<polyline points="{}" fill="none" stroke="#000" stroke-width="1.6" stroke-dasharray="6 4"/>"##,
+                poly(&self.reference)
+            );
         }
         if !self.trajectory.is_empty() {
-            let _ = writeln!(o, r##"<polyline points="{}" fill="none" stroke="#2ca02c" stroke-width="2.4"/>"##, poly(&self.trajectory));
+            let _ = writeln!(
+                o,
+                r##"<polyline points="{}" fill="none" stroke="#2ca02c" stroke-width="2.4"/>"##,
+                poly(&self.trajectory)
+            );
             let (x, y) = px(self.trajectory[0]);
-            let _ = writeln!(o, r##"<circle cx="{x:.1}" cy="{y:.1}" r="5" fill="#2ca02c"/><text x="{:.1}" y="{:.1}" font-size="12">start</text>"##, x + 7.0, y + 4.0);
+            let _ = writeln!(
+                o,
+                r##"<circle cx="{x:.1}" cy="{y:.1}" r="5" fill="#2ca02c"/><text x="{:.1}" y="{:.1}" font-size="12">start</text>"##,
+                x + 7.0,
+                y + 4.0
+            );
             let (x, y) = px(*self.trajectory.last().expect("non-empty"));
-            let _ = writeln!(o, r##"<rect x="{:.1}" y="{:.1}" width="10" height="10" fill="#9467bd"/><text x="{:.1}" y="{:.1}" font-size="12">goal</text>"##, x - 5.0, y - 5.0, x + 8.0, y + 4.0);
+            let _ = writeln!(
+                o,
+                r##"<rect x="{:.1}" y="{:.1}" width="10" height="10" fill="#9467bd"/><text x="{:.1}" y="{:.1}" font-size="12">goal</text>"##,
+                x - 5.0,
+                y - 5.0,
+                x + 8.0,
+                y + 4.0
+            );
         }
         let _ = writeln!(o, "</g>");
         // Title and legend.
@@ -275,7 +375,11 @@ impl Figure {
             Some(false) => " — verified: FAILED",
             None => "",
         };
-        let _ = writeln!(o, r##"<text x="{M}" y="30" font-size="16" font-weight="bold" fill="#222">{}{status}</text>"##, xml(&self.title));
+        let _ = writeln!(
+            o,
+            r##"<text x="{M}" y="30" font-size="16" font-weight="bold" fill="#222">{}{status}</text>"##,
+            xml(&self.title)
+        );
         let legend: [(&str, &str); 5] = [
             ("#7f7f7f", "demonstrations"),
             ("#1f77b4", &format!("GMM components ({}σ)", self.confidence)),
@@ -286,23 +390,44 @@ impl Figure {
         let mut lx = M;
         let ly = W + 10.0;
         for (c, t) in legend {
-            let _ = writeln!(o, r##"<rect x="{lx:.1}" y="{:.1}" width="14" height="6" fill="{c}"/><text x="{:.1}" y="{ly:.1}" font-size="12" fill="#222">{}</text>"##, ly - 8.0, lx + 18.0, xml(t));
+            let _ = writeln!(
+                o,
+                r##"<rect x="{lx:.1}" y="{:.1}" width="14" height="6" fill="{c}"/><text x="{:.1}" y="{ly:.1}" font-size="12" fill="#222">{}</text>"##,
+                ly - 8.0,
+                lx + 18.0,
+                xml(t)
+            );
             lx += 30.0 + 7.0 * t.chars().count() as f64;
         }
-        let _ = writeln!(o, r##"<rect x="{lx:.1}" y="{:.1}" width="14" height="8" fill="#d62728" fill-opacity="0.35"/><text x="{:.1}" y="{ly:.1}" font-size="12" fill="#222">obstacles</text>"##, ly - 9.0, lx + 18.0);
+        let _ = writeln!(
+            o,
+            r##"<rect x="{lx:.1}" y="{:.1}" width="14" height="8" fill="#d62728" fill-opacity="0.35"/><text x="{:.1}" y="{ly:.1}" font-size="12" fill="#222">obstacles</text>"##,
+            ly - 9.0,
+            lx + 18.0
+        );
         o.push_str("</svg>\n");
         o
     }
 }
 
 fn xml(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
 }
 
 fn nice_step(raw: f64) -> f64 {
     let p = 10f64.powf(raw.log10().floor());
     let m = raw / p;
-    p * if m < 1.5 { 1.0 } else if m < 3.5 { 2.0 } else if m < 7.5 { 5.0 } else { 10.0 }
+    p * if m < 1.5 {
+        1.0
+    } else if m < 3.5 {
+        2.0
+    } else if m < 7.5 {
+        5.0
+    } else {
+        10.0
+    }
 }
 
 fn box_corners_xy(center: &[f64], h: &[f64], yaw: f64, q: Option<[f64; 4]>) -> Vec<P2> {
@@ -317,7 +442,9 @@ fn box_corners_xy(center: &[f64], h: &[f64], yaw: f64, q: Option<[f64; 4]>) -> V
             .collect();
     }
     let rot = q
-        .map(|[x, y, z, w]| nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z)))
+        .map(|[x, y, z, w]| {
+            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z))
+        })
         .unwrap_or_else(nalgebra::UnitQuaternion::identity);
     let mut out = Vec::new();
     for sx in [-1.0, 1.0] {
@@ -365,19 +492,31 @@ pub fn svg_to_png(svg: &str) -> Result<Vec<u8>> {
     opt.fontdb_mut().load_system_fonts();
     let tree = resvg::usvg::Tree::from_str(svg, &opt).context("internal SVG did not parse")?;
     let size = tree.size().to_int_size();
-    let mut pix = resvg::tiny_skia::Pixmap::new(size.width(), size.height()).context("empty image")?;
-    resvg::render(&tree, resvg::tiny_skia::Transform::default(), &mut pix.as_mut());
+    let mut pix =
+        resvg::tiny_skia::Pixmap::new(size.width(), size.height()).context("empty image")?;
+    resvg::render(
+        &tree,
+        resvg::tiny_skia::Transform::default(),
+        &mut pix.as_mut(),
+    );
     pix.encode_png().context("PNG encoding failed")
 }
 
 /// Writes the figure as SVG or PNG, chosen by the extension of `path`.
 pub fn write(path: &Path, fig: &Figure) -> Result<()> {
     let svg = fig.to_svg();
-    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
     let bytes = match ext.as_str() {
         "svg" => svg.into_bytes(),
         "png" => svg_to_png(&svg)?,
-        _ => bail!("{}: unknown image type; use a .svg or .png file name", path.display()),
+        _ => bail!(
+            "{}: unknown image type; use a .svg or .png file name",
+            path.display()
+        ),
     };
     std::fs::write(path, bytes).with_context(|| format!("{}: cannot write", path.display()))
 }

@@ -44,7 +44,12 @@ pub async fn connect(url: &str) -> Result<Client> {
 }
 
 /// Creates a skill.
-pub async fn create(c: &mut Client, id: &str, dimension: i32, description: &str) -> Result<pb::Skill> {
+pub async fn create(
+    c: &mut Client,
+    id: &str,
+    dimension: i32,
+    description: &str,
+) -> Result<pb::Skill> {
     let r = c
         .create_skill(pb::CreateSkillRequest {
             skill_id: id.to_string(),
@@ -107,9 +112,17 @@ pub fn upload_messages(name: &str, demos: &[DemoFile]) -> Vec<pb::UploadDemonstr
             Space::Task => (pb::SampleSpace::Task, vec![]),
             Space::Joint => (pb::SampleSpace::Joint, d.columns.clone()),
         };
-        for (ci, idx) in (0..d.times.len()).collect::<Vec<_>>().chunks(CHUNK_SAMPLES).enumerate() {
+        for (ci, idx) in (0..d.times.len())
+            .collect::<Vec<_>>()
+            .chunks(CHUNK_SAMPLES)
+            .enumerate()
+        {
             msgs.push(pb::UploadDemonstrationsRequest {
-                skill: if msgs.is_empty() { resource_name(name) } else { String::new() },
+                skill: if msgs.is_empty() {
+                    resource_name(name)
+                } else {
+                    String::new()
+                },
                 etag: String::new(),
                 replace: false,
                 chunk: Some(pb::DemonstrationChunk {
@@ -131,22 +144,32 @@ pub fn upload_messages(name: &str, demos: &[DemoFile]) -> Vec<pb::UploadDemonstr
 }
 
 /// Uploads demonstrations as one client stream, with a progress bar over samples.
-pub async fn upload(c: &mut Client, ui: &Ui, name: &str, demos: &[DemoFile]) -> Result<pb::UploadDemonstrationsResponse> {
+pub async fn upload(
+    c: &mut Client,
+    ui: &Ui,
+    name: &str,
+    demos: &[DemoFile],
+) -> Result<pb::UploadDemonstrationsResponse> {
     let msgs = upload_messages(name, demos);
     let total: u64 = demos.iter().map(|d| d.times.len() as u64).sum();
     let bar = ui.bar(total, "uploading samples");
     let b2 = bar.clone();
-    let stream = futures::StreamExt::inspect(futures::stream::iter(msgs), move |m: &pb::UploadDemonstrationsRequest| {
-        if let Some(ch) = &m.chunk {
-            b2.inc(ch.samples.len() as u64);
-        }
-    });
+    let stream = futures::StreamExt::inspect(
+        futures::stream::iter(msgs),
+        move |m: &pb::UploadDemonstrationsRequest| {
+            if let Some(ch) = &m.chunk {
+                b2.inc(ch.samples.len() as u64);
+            }
+        },
+    );
     let r = c.upload_demonstrations(stream).await;
     bar.finish_and_clear();
     let r = r?.into_inner();
     ui.line(format!(
         "uploaded {} demonstration(s), {} samples to {}",
-        r.demonstrations_received, r.samples_received, resource_name(name)
+        r.demonstrations_received,
+        r.samples_received,
+        resource_name(name)
     ));
     Ok(r)
 }
@@ -168,14 +191,22 @@ pub enum KChoice {
 }
 
 /// Trains, showing the server's progress; returns the trained skill.
-pub async fn train(c: &mut Client, ui: &Ui, name: &str, k: &KChoice, seed: u64) -> Result<pb::Skill> {
+pub async fn train(
+    c: &mut Client,
+    ui: &Ui,
+    name: &str,
+    k: &KChoice,
+    seed: u64,
+) -> Result<pb::Skill> {
     let components = match k {
         KChoice::Fixed(k) => Some(pb::training_config::Components::FixedComponents(*k)),
-        KChoice::Select { criterion, max } => Some(pb::training_config::Components::Selection(pb::ModelSelection {
-            criterion: *criterion as i32,
-            min_components: 1,
-            max_components: *max,
-        })),
+        KChoice::Select { criterion, max } => Some(pb::training_config::Components::Selection(
+            pb::ModelSelection {
+                criterion: *criterion as i32,
+                min_components: 1,
+                max_components: *max,
+            },
+        )),
         KChoice::Default => None,
     };
     let mut stream = c
@@ -196,7 +227,8 @@ pub async fn train(c: &mut Client, ui: &Ui, name: &str, k: &KChoice, seed: u64) 
         match msg.event {
             Some(pb::train_skill_response::Event::Progress(p)) => {
                 bar.set_position((p.fraction.clamp(0.0, 1.0) * 1000.0) as u64);
-                let stage = pb::TrainingStage::try_from(p.stage).unwrap_or(pb::TrainingStage::Unspecified);
+                let stage =
+                    pb::TrainingStage::try_from(p.stage).unwrap_or(pb::TrainingStage::Unspecified);
                 let line = if !p.message.is_empty() {
                     p.message.clone()
                 } else {
@@ -217,7 +249,12 @@ pub async fn train(c: &mut Client, ui: &Ui, name: &str, k: &KChoice, seed: u64) 
                     ui.progress_line(&bar, line);
                 }
             }
-            Some(pb::train_skill_response::Event::Skill(s)) => skill = Some(s),
+            Some(pb::train_skill_response::Event::Skill(s)) => {
+                // The trained skill is the last message; do not wait for the
+                // server to close the stream.
+                skill = Some(s);
+                break;
+            }
             None => {}
         }
     }
@@ -253,7 +290,11 @@ pub fn report_table(r: &pb::TrainingReport) -> String {
                 sc.aic,
                 sc.iterations,
                 sc.converged,
-                if sc.components == r.components { "  <- chosen" } else { "" }
+                if sc.components == r.components {
+                    "  <- chosen"
+                } else {
+                    ""
+                }
             ));
         }
     }

@@ -7,44 +7,74 @@ use crate::demo_csv::{DemoFile, Space};
 use crate::rpc::{self, Client, KChoice};
 use crate::ui::Ui;
 use anyhow::{Context, Result};
-pub use crate::scen_local::Scenario;
+pub use lfd_plan::scenario::{Scenario, TrainSpec};
 use lfd_plan::{Obstacle, Reproduction};
 use lfd_proto::v1 as pb;
 use std::path::Path;
 
 /// Loads and strictly validates a scenario file; errors name the file and key.
 pub fn load(path: &Path) -> Result<Scenario> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
-    crate::scen_local::parse_scenario(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("{}: cannot read", path.display()))?;
+    Ok(Scenario::parse(&path.display().to_string(), &text)?)
 }
 
 /// Loads an obstacles file `{"obstacles": [...]}` (scenario format, strict).
 pub fn load_obstacles(path: &Path) -> Result<Vec<Obstacle>> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
-    crate::scen_local::parse_obstacles_file(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("{}: cannot read", path.display()))?;
+    let dim = infer_dimension(&text);
+    Ok(lfd_plan::scenario::parse_obstacles(
+        &path.display().to_string(),
+        &text,
+        dim,
+    )?)
+}
+
+/// The dimension of an obstacles file, from the first obstacle's first
+/// coordinate list (2 when there is none); the strict parser then checks
+/// every obstacle against it, and the server checks it against the skill.
+fn infer_dimension(text: &str) -> usize {
+    let v: serde_json::Value = serde_json::from_str(text).unwrap_or_default();
+    let first = &v["obstacles"][0];
+    for (shape, key) in [("sphere", "center"), ("box", "center"), ("capsule", "a")] {
+        if let Some(a) = first[shape][key].as_array() {
+            return a.len();
+        }
+    }
+    first["convex_hull"]["points"][0]
+        .as_array()
+        .map(|a| a.len())
+        .unwrap_or(2)
 }
 
 /// The scenario's demonstrations as upload files (`demo-0`, `demo-1`, ...).
 pub fn demo_files(sc: &Scenario) -> Vec<DemoFile> {
     sc.demonstrations
         .iter()
-        .enumerate()
-        .map(|(i, d)| DemoFile {
-            id: format!("demo-{i}"),
+        .map(|(id, rows)| DemoFile {
+            id: id.clone(),
             space: Space::Task,
-            columns: ["x", "y", "z"][..sc.dimension].iter().map(|s| s.to_string()).collect(),
-            times: d.times().to_vec(),
-            values: (0..d.len()).map(|j| d.position(j).to_vec()).collect(),
+            columns: ["x", "y", "z"][..sc.dimension]
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
+            times: rows.iter().map(|r| r[0]).collect(),
+            values: rows.iter().map(|r| r[1..].to_vec()).collect(),
         })
         .collect()
 }
 
 /// How the scenario's `train` section chooses K.
 pub fn k_choice(sc: &Scenario) -> KChoice {
-    use lfd_learn::{ComponentChoice, Criterion};
+    use lfd_learn::Criterion;
     match &sc.train {
-        ComponentChoice::Fixed(k) => KChoice::Fixed(*k as i32),
-        ComponentChoice::Select { criterion, max, .. } => KChoice::Select {
+        TrainSpec::Components(k) => KChoice::Fixed(*k as i32),
+        TrainSpec::Select {
+            criterion,
+            max_components: max,
+            ..
+        } => KChoice::Select {
             criterion: match criterion {
                 Criterion::Aic => pb::Criterion::Aic,
                 _ => pb::Criterion::Bic,
@@ -60,14 +90,24 @@ pub fn fresh_skill_id(sc: &Scenario) -> String {
         .name
         .to_ascii_lowercase()
         .chars()
-        .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.' { c } else { '-' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.' {
+                c
+            } else {
+                '-'
+            }
+        })
         .take(30)
         .collect();
     let nanos = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_nanos())
         .unwrap_or(0);
-    format!("scenario-{base}-{}-{:x}", std::process::id(), nanos & 0xffff_ffff)
+    format!(
+        "scenario-{base}-{}-{:x}",
+        std::process::id(),
+        nanos & 0xffff_ffff
+    )
 }
 
 /// The Reproduce request of a scenario for skill `name`.
@@ -82,7 +122,7 @@ pub fn reproduce_request(sc: &Scenario, name: &str, method: MethodArg) -> pb::Re
         margin: sc.margin,
         steps: sc.steps as i32,
         method: method.pb() as i32,
-        confidence: 0.0,
+        confidence: sc.confidence,
         whole_arm: false,
     }
 }
@@ -98,16 +138,26 @@ pub async fn run_via_rpc(
     cleanup: bool,
 ) -> Result<(Reproduction, (f64, f64), Option<pb::Model>)> {
     let id = fresh_skill_id(sc);
-    let skill = rpc::create(client, &id, sc.dimension as i32, &format!("scenario {}", sc.name)).await?;
+    let skill = rpc::create(
+        client,
+        &id,
+        sc.dimension as i32,
+        &format!("scenario {}", sc.name),
+    )
+    .await?;
     let name = skill.name.clone();
     ui.line(format!("created {name}"));
     let out = async {
         rpc::upload(client, ui, &name, &demo_files(sc)).await?;
-        let trained = rpc::train(client, ui, &name, &k_choice(sc), 0).await?;
+        let trained = rpc::train(client, ui, &name, &k_choice(sc), sc.seed).await?;
         if let Some(r) = &trained.training_report {
             ui.line(rpc::report_table(r).trim_end());
         }
-        let r = client.reproduce(reproduce_request(sc, &name, method)).await?.into_inner();
+        ui.line("reproducing");
+        let r = client
+            .reproduce(reproduce_request(sc, &name, method))
+            .await?
+            .into_inner();
         let (repro, timing) = response_to_domain(&r);
         Ok::<_, anyhow::Error>((repro, timing, trained.model))
     }
@@ -129,8 +179,13 @@ pub fn eval_dir(dir: &Path) -> Result<(serde_json::Value, String)> {
         .filter(|p| p.extension().is_some_and(|x| x == "json"))
         .collect();
     files.sort();
-    anyhow::ensure!(!files.is_empty(), "{}: no *.json scenario files", dir.display());
+    anyhow::ensure!(
+        !files.is_empty(),
+        "{}: no *.json scenario files",
+        dir.display()
+    );
     let scenarios = files.iter().map(|f| load(f)).collect::<Result<Vec<_>>>()?;
-    let _ = scenarios;
-    anyhow::bail!("eval: not available yet (waits for lfd_plan::scenario::evaluate)")
+    let table = lfd_plan::eval::evaluate(&scenarios);
+    let json = serde_json::to_value(&table)?;
+    Ok((json, table.to_markdown()))
 }

@@ -12,7 +12,9 @@ fn lfd(args: &[&str]) -> Output {
 }
 
 fn data(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(name)
 }
 
 fn stderr(o: &Output) -> String {
@@ -24,7 +26,10 @@ fn one_json(o: &Output) -> serde_json::Value {
     let text = String::from_utf8(o.stdout.clone()).expect("utf-8 stdout");
     let mut it = serde_json::Deserializer::from_str(&text).into_iter::<serde_json::Value>();
     let v = it.next().expect("one JSON document").expect("valid JSON");
-    assert!(it.next().is_none(), "more than one JSON document on stdout:\n{text}");
+    assert!(
+        it.next().is_none(),
+        "more than one JSON document on stdout:\n{text}"
+    );
     v
 }
 
@@ -39,7 +44,15 @@ fn scenario_run_in_process_prints_one_reproduction_document() {
     assert_eq!(v["reference"].as_array().expect("reference").len(), 200);
     assert_eq!(traj[0]["position"].as_array().unwrap().len(), 2);
     let ver = &v["verification"];
-    for k in ["success", "min_clearance", "goal_error", "max_deviation", "rms_deviation", "adjusted_components", "reason"] {
+    for k in [
+        "success",
+        "min_clearance",
+        "goal_error",
+        "max_deviation",
+        "rms_deviation",
+        "adjusted_components",
+        "reason",
+    ] {
         assert!(ver.get(k).is_some(), "verification.{k} missing: {ver}");
     }
     assert_eq!(ver["success"], true, "{ver}");
@@ -67,7 +80,14 @@ fn bad_csv_names_file_line_and_column() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("demo-bad.csv");
     std::fs::write(&p, "t,x,y\n0,0,0\n0.1,0.2,oops\n").unwrap();
-    let o = lfd(&["--server", "http://127.0.0.1:1", "demo", "upload", "s", p.to_str().unwrap()]);
+    let o = lfd(&[
+        "--server",
+        "http://127.0.0.1:1",
+        "demo",
+        "upload",
+        "s",
+        p.to_str().unwrap(),
+    ]);
     assert!(!o.status.success());
     let e = stderr(&o);
     assert!(e.contains("demo-bad.csv:3:3") && e.contains("oops"), "{e}");
@@ -84,7 +104,10 @@ fn server_option_before_or_after_the_subcommand() {
         assert!(!o.status.success(), "{args:?}");
         assert!(o.stdout.is_empty());
         let e = stderr(&o);
-        assert!(e.contains("127.0.0.1:1") && e.starts_with("error:"), "{args:?}: {e}");
+        assert!(
+            e.contains("127.0.0.1:1") && e.starts_with("error:"),
+            "{args:?}: {e}"
+        );
     }
     // The environment variable is the fallback.
     let o = Command::new(env!("CARGO_BIN_EXE_lfd"))
@@ -100,7 +123,14 @@ fn bad_obstacles_file_is_rejected_before_connecting() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("obs.json");
     std::fs::write(&p, r#"{"obstacles": [{"id": "o1", "sphere": {"center": [0, 0], "radius": 0.01, "colour": 1}}]}"#).unwrap();
-    let o = lfd(&["--server", "http://127.0.0.1:1", "reproduce", "s", "--obstacles", p.to_str().unwrap()]);
+    let o = lfd(&[
+        "--server",
+        "http://127.0.0.1:1",
+        "reproduce",
+        "s",
+        "--obstacles",
+        p.to_str().unwrap(),
+    ]);
     assert!(!o.status.success());
     let e = stderr(&o);
     assert!(e.contains("obs.json") && e.contains("colour"), "{e}");
