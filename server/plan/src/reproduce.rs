@@ -183,6 +183,8 @@ pub struct Tuning {
     pub follow_range: f64,
     /// Passes of the final guard.
     pub guard_passes: usize,
+    /// Lean each point's push direction towards the obstacle's outward normal where it points to the push side.
+    pub radial_blend: bool,
     /// Localisation weight min(1, t_j/D_j) (true) or t_j/T (false), see `weights`.
     pub exact_weights: bool,
     /// Relative weight λ of the components' stiffness 1/σ² in the push (modified APF default law).
@@ -212,13 +214,14 @@ impl Default for Tuning {
         Self {
             d_th: 0.003,
             plan_epsilon: 5e-5,
-            overshoot: 1e-4,
+            overshoot: 5e-5,
             max_iterations: 80,
             window_buffer: 0.002,
-            fade_length: 0.005,
+            fade_length: 0.004,
             end_blend: 0.15,
-            follow_range: 1e-4,
+            follow_range: 5e-5,
             guard_passes: 12,
+            radial_blend: true,
             exact_weights: true,
             stiffness: 1e-3,
             guard_residual: 3e-4,
@@ -451,7 +454,15 @@ pub fn reproduce_with(
         Method::Adaptive => {
             let h = phase_responsibilities(&model.gmm, &phases);
             let ell = component_ellipses(model.gmm.components(), params.confidence);
-            let (t, a, _) = adaptive_best(&ctx, &reference, &h, &ell, model.gmm.components(), &start, &goal);
+            let (t, a, _) = adaptive_best(
+                &ctx,
+                &reference,
+                &h,
+                &ell,
+                model.gmm.components(),
+                &start,
+                &goal,
+            );
             (t, a, 0.0)
         }
         Method::ClassicApf => {
@@ -533,7 +544,15 @@ pub fn adjusted_gmm(
     };
     let h = phase_responsibilities(&model.gmm, &phases);
     let ell = component_ellipses(model.gmm.components(), params.confidence);
-    let (_, moved, dmu) = adaptive_best(&ctx, &reference, &h, &ell, model.gmm.components(), &start, &goal);
+    let (_, moved, dmu) = adaptive_best(
+        &ctx,
+        &reference,
+        &h,
+        &ell,
+        model.gmm.components(),
+        &start,
+        &goal,
+    );
     let mut g = model.gmm.clone();
     for &i in &moved {
         let mut m = g.components()[i].mean.clone();
@@ -588,7 +607,15 @@ impl Ctx<'_, '_> {
 /// fails verification, again with close obstacles grouped onto one side
 /// (narrow passages whose fields would push against each other), keeping
 /// the better of the two (success first, then clearance).
-fn adaptive_best(ctx: &Ctx, reference: &[V3], h: &[Vec<f64>], ell: &[Ellipse], comps: &[lfd_learn::Component], start: &V3, goal: &V3) -> (Vec<V3>, Vec<usize>, Vec<V3>) {
+fn adaptive_best(
+    ctx: &Ctx,
+    reference: &[V3],
+    h: &[Vec<f64>],
+    ell: &[Ellipse],
+    comps: &[lfd_learn::Component],
+    start: &V3,
+    goal: &V3,
+) -> (Vec<V3>, Vec<usize>, Vec<V3>) {
     let first = adaptive(ctx, reference, h, ell, comps, false);
     let v1 = verify(ctx, &first.0, reference, start, goal, 0.0, vec![]);
     if v1.success || ctx.scene.len() < 2 {
@@ -596,7 +623,11 @@ fn adaptive_best(ctx: &Ctx, reference: &[V3], h: &[Vec<f64>], ell: &[Ellipse], c
     }
     let second = adaptive(ctx, reference, h, ell, comps, true);
     let v2 = verify(ctx, &second.0, reference, start, goal, 0.0, vec![]);
-    if (v2.success, v2.min_clearance) > (v1.success, v1.min_clearance) { second } else { first }
+    if (v2.success, v2.min_clearance) > (v1.success, v1.min_clearance) {
+        second
+    } else {
+        first
+    }
 }
 
 /// Adaptive method (see [`Method::Adaptive`]). Returns the path and the
@@ -674,7 +705,8 @@ fn adaptive(
         for b in a + 1..no {
             let (ca, ra) = (ctx.scene[a].center, ctx.scene[a].radius);
             let (cb, rb) = (ctx.scene[b].center, ctx.scene[b].radius);
-            if grouping && (ca - cb).norm() - ra - rb < close
+            if grouping
+                && (ca - cb).norm() - ra - rb < close
                 && ctx.scene[a].geom.signed_distance_to(&ctx.scene[b].geom) < close
             {
                 let (ga, gb) = (group[a], group[b]);
@@ -687,9 +719,11 @@ fn adaptive(
         }
     }
     let mut gdir: Vec<Option<V3>> = vec![None; no];
+    let mut pdir: Vec<Vec<V3>> = vec![vec![]; no];
     let compose = |push: &[Vec<f64>],
                    dirs: &[Option<V3>],
                    gdir: &[Option<V3>],
+                   pdir: &[Vec<V3>],
                    prof: &[Vec<f64>],
                    x: &mut Vec<V3>| {
         let mut gmax = vec![0.0f64; no];
@@ -703,7 +737,11 @@ fn adaptive(
                 let w = prof[o][j];
                 if w > 0.0 {
                     let s: f64 = (0..k).map(|i| h[j][i] * push[o][i]).sum();
-                    gmax[group[o]] = gmax[group[o]].max(w * s);
+                    if grouping {
+                        gmax[group[o]] = gmax[group[o]].max(w * s);
+                    } else {
+                        d += pdir[o][j] * (w * s);
+                    }
                 }
             }
             for o in 0..no {
@@ -767,7 +805,7 @@ fn adaptive(
         out
     };
     for _ in 0..tu.max_iterations {
-        compose(&push, &dirs, &gdir, &prof, &mut x);
+        compose(&push, &dirs, &gdir, &pdir, &prof, &mut x);
         let mut any = false;
         for (oi, o) in ctx.scene.iter().enumerate() {
             let mut worst: Option<(usize, f64, V3)> = None;
@@ -810,13 +848,36 @@ fn adaptive(
                     gdir[g] = Some(d);
                     d
                 };
-                let (nd, tmax) = profile(ctx, o, &x, &dir, goal_target, &arc, fade);
+                // per-point direction: n_o, leaning towards the outward normal
+                // where that already points to n_o's side (shorter way out,
+                // never splitting: the lean vanishes where the normal turns away)
+                pdir[oi] = x
+                    .iter()
+                    .map(|p| {
+                        if grouping
+                            || !tu.radial_blend
+                            || o.point_lower_bound(p) - ctx.r >= goal_target + fade
+                        {
+                            return dir;
+                        }
+                        let (_, r) = ctx.clearance(o, p);
+                        let c = r.dot(&dir);
+                        if c > 0.0 {
+                            (dir + r * c).normalize()
+                        } else {
+                            dir
+                        }
+                    })
+                    .collect();
+                let (nd, tmax) = profile(ctx, o, &x, &pdir[oi], goal_target);
                 dirs[oi] = Some(dir);
                 needs[oi] = nd;
                 height[oi] = tmax;
                 let lsw = weights(&needs[oi], &[], tmax, false, &arc, fade);
                 push[oi] = solve(oi, &dir, &lsw, height[oi]);
-                let field: Vec<f64> = (0..n).map(|j| (0..k).map(|i| h[j][i] * push[oi][i]).sum()).collect();
+                let field: Vec<f64> = (0..n)
+                    .map(|j| (0..k).map(|i| h[j][i] * push[oi][i]).sum())
+                    .collect();
                 prof[oi] = weights(&needs[oi], &field, tmax, tu.exact_weights, &arc, fade);
                 any = true;
                 continue;
@@ -828,23 +889,31 @@ fn adaptive(
             any = true;
             // add the missing shift t_j along n_o where the path still
             // violates; lift the push when a weight would exceed 1
-            let tmax = o.geom.support_value(&dir) + ctx.r + goal_target + 1e-4;
-            let mut field: Vec<f64> = (0..n).map(|j| (0..k).map(|i| h[j][i] * push[oi][i]).sum()).collect();
+            let mut field: Vec<f64> = (0..n)
+                .map(|j| (0..k).map(|i| h[j][i] * push[oi][i]).sum())
+                .collect();
             for &(j, c) in &violating {
                 if planned - c < tu.guard_residual {
                     continue;
                 }
-                let t = need_along(ctx, o, &x[j], &dir, goal_target, tmax, 26);
+                let dj = pdir[oi][j];
+                let tmax = o.geom.support_value(&dj) + ctx.r + goal_target + 1e-4;
+                let t = need_along(ctx, o, &x[j], &dj, goal_target, tmax, 26);
                 // current localised displacement of this obstacle at j
                 needs[oi][j] = needs[oi][j].max(prof[oi][j] * field[j]) + t;
             }
-            let raise = (0..n).filter(|&j| needs[oi][j] > 0.0).map(|j| needs[oi][j] / field[j].max(1e-9)).fold(1.0, f64::max);
+            let raise = (0..n)
+                .filter(|&j| needs[oi][j] > 0.0)
+                .map(|j| needs[oi][j] / field[j].max(1e-9))
+                .fold(1.0, f64::max);
             if raise > 1.0 + 1e-9 {
                 let cap = 2.0 * (o.radius + ctx.r + planned + tu.window_buffer);
                 height[oi] = (height[oi] * raise).min(cap);
                 let lsw = weights(&needs[oi], &[], height[oi], false, &arc, fade);
                 push[oi] = solve(oi, &dir, &lsw, height[oi]);
-                field = (0..n).map(|j| (0..k).map(|i| h[j][i] * push[oi][i]).sum()).collect();
+                field = (0..n)
+                    .map(|j| (0..k).map(|i| h[j][i] * push[oi][i]).sum())
+                    .collect();
             }
             prof[oi] = weights(&needs[oi], &field, height[oi], tu.exact_weights, &arc, fade);
         }
@@ -852,7 +921,7 @@ fn adaptive(
             break;
         }
     }
-    compose(&push, &dirs, &gdir, &prof, &mut x);
+    compose(&push, &dirs, &gdir, &pdir, &prof, &mut x);
     follow(ctx, &mut x);
     guard(ctx, &mut x);
     let moved: Vec<usize> = (0..k)
@@ -969,32 +1038,20 @@ fn spread(p: &mut [f64], j: usize, v: f64, arc: &[f64], fade: f64) {
 /// Localisation profile of one obstacle (see [`adaptive`]): the normalised
 /// shift each point needs along `dir` to reach clearance `target`, widened by
 /// a smoothstep envelope of arc-length half-width `fade`.
-fn profile(
-    ctx: &Ctx,
-    o: &SceneObstacle,
-    x: &[V3],
-    dir: &V3,
-    target: f64,
-    arc: &[f64],
-    fade: f64,
-) -> (Vec<f64>, f64) {
-    let n = x.len();
-    let tmax = o.geom.support_value(dir) + ctx.r + target + 1e-4;
+fn profile(ctx: &Ctx, o: &SceneObstacle, x: &[V3], dirs: &[V3], target: f64) -> (Vec<f64>, f64) {
     let need: Vec<f64> = x
         .iter()
-        .map(|p| {
+        .zip(dirs)
+        .map(|(p, dir)| {
             if o.point_lower_bound(p) - ctx.r >= target {
                 0.0
             } else {
+                let tmax = o.geom.support_value(dir) + ctx.r + target + 1e-4;
                 need_along(ctx, o, p, dir, target, tmax, 26)
             }
         })
         .collect();
     let tm = need.iter().copied().fold(0.0, f64::max);
-    if tm <= 0.0 {
-        return (vec![0.0; n], 0.0);
-    }
-    let _ = (arc, fade);
     (need, tm)
 }
 
@@ -1003,7 +1060,14 @@ fn profile(
 /// reference moved far enough), or t_j / T (proportional), widened by the
 /// smoothstep envelope. The weights never exceed 1: the adjusted reference's
 /// change is only ever faded, never amplified.
-fn weights(need: &[f64], field: &[f64], height: f64, exact: bool, arc: &[f64], fade: f64) -> Vec<f64> {
+fn weights(
+    need: &[f64],
+    field: &[f64],
+    height: f64,
+    exact: bool,
+    arc: &[f64],
+    fade: f64,
+) -> Vec<f64> {
     let n = need.len();
     let p: Vec<f64> = (0..n)
         .map(|j| {
