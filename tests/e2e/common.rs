@@ -292,14 +292,20 @@ pub fn server_binary() -> PathBuf {
     let exe = std::env::current_exe().unwrap();
     let profile_dir = exe.parent().and_then(Path::parent).unwrap().to_path_buf();
     let bin = profile_dir.join("lfd-server");
-    if !bin.exists() {
+    // Build (or confirm up to date) once per test run, so that a stale
+    // binary is never tested; LFD_E2E_NO_BUILD=1 skips this.
+    static BUILT: std::sync::Once = std::sync::Once::new();
+    BUILT.call_once(|| {
+        if std::env::var_os("LFD_E2E_NO_BUILD").is_some() && bin.exists() {
+            return;
+        }
         let status = Command::new(env!("CARGO"))
             .args(["build", "-p", "lfd-service", "--bin", "lfd-server"])
             .current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap())
             .status()
             .expect("cargo build lfd-server");
         assert!(status.success(), "building lfd-server failed");
-    }
+    });
     assert!(bin.exists(), "lfd-server not found at {}", bin.display());
     bin
 }

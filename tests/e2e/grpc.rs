@@ -338,7 +338,7 @@ async fn bad_inputs_are_refused_and_change_nothing() {
         (mixed, "2-d"),
         (short, "at least"),
     ] {
-        let r = upload(&mut c, "sk", "", &[good.clone(), demo])
+        let r = upload(&mut c, "empty", "", &[good.clone(), demo])
             .await
             .map(|_| ());
         expect(r, Code::InvalidArgument, needle);
@@ -527,7 +527,7 @@ async fn oversized_uploads_are_resource_exhausted() {
     assert_eq!(e.code(), Code::ResourceExhausted, "{e:?}");
     assert!(e.message().contains("1000"), "{}", e.message());
     // One message over the decoded size limit.
-    let msgs = upload_messages("big", "", &[demo(900)], 900);
+    let msgs = upload_messages("big", "", &[demo(3000)], 3000);
     let e = c
         .upload_demonstrations(futures::stream::iter(msgs))
         .await

@@ -198,32 +198,52 @@ pub async fn serve_listener(
         .map_err(|e| ServeError::Reflection(e.to_string()))?;
 
     // Health: SERVING while the store answers pings, NOT_SERVING otherwise.
+    // The first status is set before the first request can arrive.
+    async fn set_status(reporter: &tonic_health::server::HealthReporter, ok: bool) {
+        let status = if ok {
+            tonic_health::ServingStatus::Serving
+        } else {
+            tonic_health::ServingStatus::NotServing
+        };
+        reporter.set_service_status("", status).await;
+        reporter
+            .set_service_status("lfd.v1.SkillService", status)
+            .await;
+        if ok {
+            tracing::info!("store reachable: health SERVING");
+        } else {
+            tracing::warn!("store ping failed: health NOT_SERVING");
+        }
+    }
+    let mut last = store.ping().await.is_ok();
+    set_status(&reporter, last).await;
     let (stop_health, mut health_stopped) = oneshot::channel::<()>();
     let interval = config.health_interval;
+    let drain_reporter = reporter.clone();
+    let shutdown = async move {
+        shutdown.await;
+        // Tell load balancers to stop sending while in-flight requests finish.
+        drain_reporter
+            .set_service_status("", tonic_health::ServingStatus::NotServing)
+            .await;
+        drain_reporter
+            .set_service_status(
+                "lfd.v1.SkillService",
+                tonic_health::ServingStatus::NotServing,
+            )
+            .await;
+        tracing::info!("draining in-flight requests");
+    };
     let health_task = tokio::spawn(async move {
-        let mut last: Option<bool> = None;
         loop {
-            let ok = store.ping().await.is_ok();
-            if last != Some(ok) {
-                let status = if ok {
-                    tonic_health::ServingStatus::Serving
-                } else {
-                    tonic_health::ServingStatus::NotServing
-                };
-                reporter.set_service_status("", status).await;
-                reporter
-                    .set_service_status("lfd.v1.SkillService", status)
-                    .await;
-                if ok {
-                    tracing::info!("store reachable: health SERVING");
-                } else {
-                    tracing::warn!("store ping failed: health NOT_SERVING");
-                }
-                last = Some(ok);
-            }
             tokio::select! {
                 _ = tokio::time::sleep(interval) => {}
                 _ = &mut health_stopped => break,
+            }
+            let ok = store.ping().await.is_ok();
+            if ok != last {
+                set_status(&reporter, ok).await;
+                last = ok;
             }
         }
     });
