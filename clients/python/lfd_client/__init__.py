@@ -196,12 +196,16 @@ class Client:
             cfg.selection.CopyFrom(pb.ModelSelection(criterion=_CRITERIA[(criterion or "bic").lower()],
                                                      min_components=1, max_components=max_components))
         skill = None
-        for msg in self.stub.TrainSkill(pb.TrainSkillRequest(name=_resource(name), config=cfg), timeout=self.timeout):
+        call = self.stub.TrainSkill(pb.TrainSkillRequest(name=_resource(name), config=cfg), timeout=self.timeout)
+        for msg in call:
             if msg.HasField("progress"):
                 if on_progress:
                     on_progress(msg.progress)
             elif msg.HasField("skill"):
+                # The trained skill is the last message.
                 skill = msg.skill
+                call.cancel()
+                break
         if skill is None:
             raise RuntimeError("training stream ended without the trained skill")
         return skill
