@@ -29,21 +29,26 @@ use serde::{Deserialize, Serialize};
 ///   (sec. 4.3) with our modified repulsion law, localisation and a final
 ///   guard. Only components whose ellipse comes within d_th of an obstacle
 ///   (grown by the tool radius) are moved (Fig. 2); each violated obstacle
-///   pushes all of them in one direction n_o across the path, away from it.
-///   The push is iterated until the recomputed GMR reference clears the
-///   obstacle by the margin plus a small overshoot. Because the GMR mean is
-///   linear in the spatial means (Eq. 6: ∂x̂(s)/∂μ_s,i = h_i(s)), moving the
-///   means by a_i n_o moves the reference by Σ_i h_i(s) a_i n_o. The default
-///   law of the modified APF (sec. 4.4) shares the push by the spread: a
-///   component's stiffness along n_o is 1/σ_i², σ_i² = n_oᵀ Σ_ss,i n_o, and the
-///   push that lifts the worst reference point by e with least elastic energy
-///   Σ a_i²/σ_i² is a_i = e h_i σ_i² / Σ_k h_k² σ_k². Components where the
-///   demonstrations varied (large σ) move freely; where they agreed they resist.
-///   The change is localised (faded back to the unadjusted reference over
-///   [`Tuning::fade_length`] of arc length away from the obstacles), followed
-///   by Eq. 28 with a short repulsion range, and guarded by projecting
-///   waypoints and swept segments out to margin + [`Tuning::plan_epsilon`]
-///   (start and goal pinned).
+///   pushes all of them in one direction n_o across the path, away from it
+///   (the across direction with the least squared shift to clear). Because
+///   the GMR mean is linear in the spatial means (Eq. 6:
+///   ∂x̂(s)/∂μ_s,i = h_i(s)), moving the means by a_i n_o moves the
+///   reference by D(s) n_o, D(s) = Σ_i h_i(s) a_i. The default law of the
+///   modified APF (sec. 4.4) chooses a by least squares against the needed
+///   lift, regularised by each component's stiffness 1/σ_i² along n_o
+///   (σ_i² = n_oᵀ Σ_ss,i n_o): where the demonstrations varied (large σ) a
+///   component moves freely, where they agreed it resists. The change is
+///   localised by weights w_j = min(1, t_j / D(s_j)) (t_j: the shift point j
+///   needs), widened by a smoothstep envelope of [`Tuning::fade_length`], so
+///   the path equals the unadjusted reference away from obstacles; each
+///   point's push leans towards the obstacle's outward normal where that
+///   normal points to n_o's side. The push is iterated until the recomputed,
+///   localised reference clears by margin + [`Tuning::plan_epsilon`] +
+///   [`Tuning::overshoot`], followed by Eq. 28 with a short repulsion range,
+///   and guarded by projecting waypoints and swept segments out to the
+///   planned clearance (start and goal pinned). If obstacles of a narrow
+///   passage push against each other and the result fails verification, it
+///   is redone with close obstacles passed on one side.
 /// * [`Method::PaperEq27`]: the paper literally: one push of each affected
 ///   component mean by the negative gradient of Eq. 27,
 ///   Û = ½k(1/d_min − 1/d_th)² − e^{σ_i²}. The −e^{σ_i²} term does not depend on
