@@ -89,8 +89,6 @@ pub async fn open_store(spec: &str) -> Result<Arc<dyn SkillStore>, ServeError> {
 }
 
 async fn open_postgres(url: &str) -> Result<Arc<dyn SkillStore>, ServeError> {
-    // Does not fail when the database is down: the store reports UNAVAILABLE
-    // and health stays NOT_SERVING until it is reachable (issue 7).
     let store = lfd_store::postgres::PostgresStore::connect(url)
         .await
         .map_err(|e| ServeError::Store(e.to_string()))?;
