@@ -188,12 +188,12 @@ impl Figure {
         let _ = writeln!(
             o,
             r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{h}" viewBox="0 0 {W} {h}" font-family="DejaVu Sans, Arial, sans-serif">"#,
-            h = W + 40.0
+            h = W + 50.0
         );
         let _ = writeln!(
             o,
             r#"<rect x="0" y="0" width="{W}" height="{}" fill="white"/>"#,
-            W + 40.0
+            W + 50.0
         );
         // Frame and ticks (millimetres).
         let _ = writeln!(
@@ -380,31 +380,26 @@ impl Figure {
             r##"<text x="{M}" y="30" font-size="16" font-weight="bold" fill="#222">{}{status}</text>"##,
             xml(&self.title)
         );
-        let legend: [(&str, &str); 5] = [
-            ("#7f7f7f", "demonstrations"),
-            ("#1f77b4", &format!("GMM components ({}σ)", self.confidence)),
-            ("#ff7f0e", "adjusted components"),
-            ("#000", "reference (no obstacles)"),
-            ("#2ca02c", "reproduction"),
+        let conf = format!("GMM components ({}σ)", self.confidence);
+        let legend: [(&str, &str, &str); 6] = [
+            ("#7f7f7f", "1", "demonstrations"),
+            ("#1f77b4", "0.5", &conf),
+            ("#ff7f0e", "0.5", "adjusted components"),
+            ("#000", "1", "reference (no obstacles)"),
+            ("#2ca02c", "1", "reproduction"),
+            ("#d62728", "0.35", "obstacles"),
         ];
         let mut lx = M;
-        let ly = W + 10.0;
-        for (c, t) in legend {
-            let _ = writeln!(
-                o,
-                r##"<rect x="{lx:.1}" y="{:.1}" width="14" height="6" fill="{c}"/><text x="{:.1}" y="{ly:.1}" font-size="12" fill="#222">{}</text>"##,
-                ly - 8.0,
-                lx + 18.0,
-                xml(t)
-            );
-            lx += 30.0 + 7.0 * t.chars().count() as f64;
+        let mut ly = W + 8.0;
+        for (c, op, t) in legend {
+            let w = 34.0 + 7.2 * t.chars().count() as f64;
+            if lx + w > W - 10.0 {
+                lx = M;
+                ly += 20.0;
+            }
+            let _ = writeln!(o, r##"<rect x="{lx:.1}" y="{:.1}" width="14" height="8" fill="{c}" fill-opacity="{op}"/><text x="{:.1}" y="{ly:.1}" font-size="12" fill="#222">{}</text>"##, ly - 9.0, lx + 18.0, xml(t));
+            lx += w;
         }
-        let _ = writeln!(
-            o,
-            r##"<rect x="{lx:.1}" y="{:.1}" width="14" height="8" fill="#d62728" fill-opacity="0.35"/><text x="{:.1}" y="{ly:.1}" font-size="12" fill="#222">obstacles</text>"##,
-            ly - 9.0,
-            lx + 18.0
-        );
         o.push_str("</svg>\n");
         o
     }
