@@ -3,7 +3,7 @@
 #   docker build -f deploy/Dockerfile -t lfd-server .          (from the repository root)
 #   podman build --format docker -f deploy/Dockerfile -t lfd-server .
 #
-# Stage "build" compiles the server in release mode; the last stage (the default target)
+# Stage "build" compiles the server (profile "container": release without LTO); the last stage (the default target)
 # is a slim Debian with just the binary, run as a non-root user. The stage
 # "sawyer-bridge" (`--target sawyer-bridge`) builds the robot bridge instead; it is
 # skipped when building the default target.
@@ -15,23 +15,27 @@ ARG RUNTIME_IMAGE=docker.io/library/debian:bookworm-slim
 
 # ---- build: the workspace, only the lfd-server binary -----------------------------
 FROM ${RUST_IMAGE} AS build
+# "container" = release without LTO (root Cargo.toml), for build time; pass
+# --build-arg CARGO_PROFILE=release for the fully optimised (thin-LTO) binary.
+ARG CARGO_PROFILE=container
 WORKDIR /src
 COPY . .
 # The cache mounts keep downloaded crates and compiled dependencies between builds on
 # one machine; the binary is copied out of the cached target dir into the layer.
 RUN --mount=type=cache,target=/usr/local/cargo/registry \
     --mount=type=cache,target=/src/target \
-    cargo build --release --locked -p lfd-service --bin lfd-server \
- && install -D -m 0755 target/release/lfd-server /out/lfd-server
+    cargo build --profile "${CARGO_PROFILE}" --locked -p lfd-service --bin lfd-server \
+ && install -D -m 0755 "target/${CARGO_PROFILE}/lfd-server" /out/lfd-server
 
 # ---- bridge build (only for --target sawyer-bridge) --------------------------------
 FROM ${RUST_IMAGE} AS bridge-build
+ARG CARGO_PROFILE=container
 WORKDIR /src
 COPY . .
 RUN --mount=type=cache,target=/usr/local/cargo/registry \
     --mount=type=cache,target=/src/target \
-    cargo build --release --locked -p sawyer-bridge --bin sawyer-bridge \
- && install -D -m 0755 target/release/sawyer-bridge /out/sawyer-bridge
+    cargo build --profile "${CARGO_PROFILE}" --locked -p sawyer-bridge --bin sawyer-bridge \
+ && install -D -m 0755 "target/${CARGO_PROFILE}/sawyer-bridge" /out/sawyer-bridge
 
 # ---- sawyer-bridge runtime (optional) ---------------------------------------------
 FROM ${RUNTIME_IMAGE} AS sawyer-bridge

@@ -173,8 +173,9 @@ log "healthy after ${START_HEALTHY_S} s (image HEALTHCHECK: healthy)"
 SCENARIO=tests/data/paper-sweep.json
 [ -f "$SCENARIO" ] || SCENARIO=deploy/smoke/paper-sweep.json
 log "lfd scenario run $SCENARIO --server $SERVER --json"
-"$LFD" scenario run "$SCENARIO" --server "$SERVER" --json >"$WORK/result.json" 2>"$WORK/result.err" \
-  || { cat "$WORK/result.err" >&2; die "lfd scenario run failed against the container"; }
+rc=0
+timeout 300 "$LFD" scenario run "$SCENARIO" --server "$SERVER" --json >"$WORK/result.json" 2>"$WORK/result.err" || rc=$?
+[ $rc = 0 ] || { cat "$WORK/result.err" >&2; die "lfd scenario run failed against the container (exit $rc; 124 = no answer within 300 s)"; }
 python3 - "$WORK/result.json" "$SCENARIO" <<'EOF' || die "the scenario result is not a success (see above)"
 import json, sys
 r = json.load(open(sys.argv[1]))
@@ -189,8 +190,8 @@ if not ok:
 sys.exit(0 if ok else 1)
 EOF
 # a skill that must survive a restart on the same volume
-"$LFD" skill create "ci-persist-$$" --server "$SERVER" --json >/dev/null || die "lfd skill create failed"
-"$LFD" skill list --server "$SERVER" --json >"$WORK/skills1.json" || die "lfd skill list failed"
+timeout 60 "$LFD" skill create "ci-persist-$$" --server "$SERVER" --json >/dev/null || die "lfd skill create failed"
+timeout 60 "$LFD" skill list --server "$SERVER" --json >"$WORK/skills1.json" || die "lfd skill list failed"
 
 # ---- 7. clean stop, restart on the same volume, clean stop ----------------------------
 stop_cleanly
@@ -200,7 +201,7 @@ t=$(now)
 "${RUN[@]}" >/dev/null 2>"$WORK/run.log" || { cat "$WORK/run.log" >&2; die "podman run (restart) failed"; }
 wait_healthy "$t"
 RESTART_HEALTHY_S=$HEALTHY_S
-"$LFD" skill list --server "$SERVER" --json >"$WORK/skills2.json" || die "lfd skill list failed after restart"
+timeout 60 "$LFD" skill list --server "$SERVER" --json >"$WORK/skills2.json" || die "lfd skill list failed after restart"
 python3 - "$WORK/skills1.json" "$WORK/skills2.json" <<'EOF' || die "the skills stored before the restart are not all there after it"
 import json, sys
 def names(path):
