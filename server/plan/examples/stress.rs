@@ -39,11 +39,18 @@ fn main() {
     let mut rng = Lcg(7);
     let mut stats = vec![(0usize, vec![]); 2];
     let mut fails = vec![];
+    let mut blocked = 0usize;
     for case in 0..n {
         let k = 1 + (rng.next() * 3.0) as usize;
         let mut obstacles = vec![];
         for i in 0..k {
-            let j = 30 + (rng.next() * 140.0) as usize;
+            let ends = std::env::var_os("STRESS_ENDS").is_some();
+            let j = if ends {
+                let e = 8 + (rng.next() * 22.0) as usize;
+                if rng.next() < 0.5 { e } else { 199 - e }
+            } else {
+                30 + (rng.next() * 140.0) as usize
+            };
             let c0 = &base.reference[j].position;
             let c: Vec<f64> = c0.iter().map(|x| x + rng.range(-0.006, 0.006)).collect();
             let kind = (rng.next() * 3.0) as usize;
@@ -121,7 +128,11 @@ fn main() {
             } else if mi == 0 {
                 // only count fails that are solvable: goal/start not blocked
                 let reason = r.verification.reason.clone().unwrap_or_default();
-                fails.push(format!("case {case}: {reason}"));
+                if reason.contains("start is inside") || reason.contains("goal is inside") {
+                    blocked += 1;
+                } else {
+                    fails.push(format!("case {case}: {reason}"));
+                }
             }
         }
     }
@@ -139,6 +150,11 @@ fn main() {
             med * 1000.0
         );
     }
+    println!(
+        "adaptive failures: {} with start or goal inside a grown obstacle (infeasible), {} others",
+        blocked,
+        fails.len()
+    );
     for f in fails.iter().take(15) {
         println!("{f}");
     }

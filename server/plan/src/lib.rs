@@ -18,5 +18,6 @@ pub mod scenario;
 pub use error::PlanError;
 pub use obstacle::{Obstacle, Shape};
 pub use reproduce::{
-    Method, ObstacleClearance, ReproduceParams, Reproduction, Verification, Waypoint, reproduce,
+    Method, ObstacleClearance, ReproduceParams, Reproduction, Tuning, Verification, Waypoint,
+    adjusted_gmm, reproduce, reproduce_with, verify_path,
 };

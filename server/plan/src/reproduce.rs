@@ -803,8 +803,9 @@ fn adaptive(
             ata[(u, u)] += lambda * s2max / s2[u];
         }
         if let Some(sol) = ata.cholesky().map(|c| c.solve(&atb)) {
+            // a component never moves farther than twice the lift asked for
             for (u, &i) in cand.iter().enumerate() {
-                out[i] = sol[u];
+                out[i] = sol[u].clamp(-2.0 * t, 2.0 * t);
             }
         }
         out
@@ -1074,24 +1075,52 @@ fn weights(
     fade: f64,
 ) -> Vec<f64> {
     let n = need.len();
-    let p: Vec<f64> = (0..n)
+    if !exact || field.len() != n {
+        let p: Vec<f64> = need
+            .iter()
+            .map(|&t| {
+                if t <= 0.0 {
+                    0.0
+                } else {
+                    (t / height.max(1e-12)).min(1.0)
+                }
+            })
+            .collect();
+        let mut out = p.clone();
+        for j in 0..n {
+            if p[j] > 0.0 {
+                spread(&mut out, j, p[j], arc, fade);
+            }
+        }
+        return out;
+    }
+    // envelope of the displacement magnitudes (never of the weights, so a
+    // large field next to the obstacle cannot turn a small weight into a
+    // large move), then w_j = min(1, m_j / D_j)
+    let m: Vec<f64> = (0..n)
         .map(|j| {
-            if need[j] <= 0.0 {
-                0.0
-            } else if exact && field[j] > 1e-9 {
-                (need[j] / field[j]).min(1.0)
+            if need[j] > 0.0 && field[j] > 0.0 {
+                need[j].min(field[j])
             } else {
-                (need[j] / height.max(1e-12)).min(1.0)
+                0.0
             }
         })
         .collect();
-    let mut out = p.clone();
+    let mut env = m.clone();
     for j in 0..n {
-        if p[j] > 0.0 {
-            spread(&mut out, j, p[j], arc, fade);
+        if m[j] > 0.0 {
+            spread(&mut env, j, m[j], arc, fade);
         }
     }
-    out
+    (0..n)
+        .map(|j| {
+            if env[j] > 0.0 && field[j] > 1e-12 {
+                (env[j] / field[j]).min(1.0)
+            } else {
+                0.0
+            }
+        })
+        .collect()
 }
 
 /// Following step (Eq. 28) with a short-range repulsion: each waypoint is
