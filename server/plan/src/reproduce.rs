@@ -1569,6 +1569,47 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn convex_hulls_in_2d_and_3d() {
+        let m = line_model(6, 2);
+        let hull = Obstacle {
+            id: "h".into(),
+            shape: Shape::ConvexHull {
+                points: vec![
+                    vec![0.05, 0.035],
+                    vec![0.07, 0.045],
+                    vec![0.06, 0.06],
+                    vec![0.052, 0.05],
+                ],
+            },
+        };
+        let r = reproduce(&m, &params(vec![hull], Method::Adaptive)).unwrap();
+        assert!(r.verification.success, "{:?}", r.verification.reason);
+        let m3 = line_model(6, 3);
+        let tet = Obstacle {
+            id: "t".into(),
+            shape: Shape::ConvexHull {
+                points: vec![
+                    vec![0.05, 0.04, 0.005],
+                    vec![0.07, 0.045, 0.01],
+                    vec![0.06, 0.06, 0.012],
+                    vec![0.06, 0.05, 0.03],
+                ],
+            },
+        };
+        let cap = Obstacle {
+            id: "c".into(),
+            shape: Shape::Capsule {
+                a: vec![0.09, 0.06, 0.0],
+                b: vec![0.09, 0.09, 0.04],
+                radius: 0.003,
+            },
+        };
+        let r = reproduce(&m3, &params(vec![tet, cap], Method::Adaptive)).unwrap();
+        assert!(r.verification.success, "{:?}", r.verification.reason);
+        assert_eq!(r.verification.clearances.len(), 2);
+    }
+
+    #[test]
     fn goal_inside_an_obstacle_fails_with_that_reason() {
         let m = line_model(6, 2);
         let r = reproduce(
