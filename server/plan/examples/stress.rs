@@ -121,6 +121,23 @@ fn main() {
         for (mi, m) in [Method::Adaptive, Method::ClassicApf].iter().enumerate() {
             let mut p = s.reproduce_params(*m);
             p.obstacles = obstacles.clone();
+            if std::env::var_os("STRESS_OFFSETS").is_some() {
+                let mut r2 = Lcg(case as u64 * 7919 + 13);
+                p.start = Some(
+                    base.reference[0]
+                        .position
+                        .iter()
+                        .map(|x| x + r2.range(-0.012, 0.012))
+                        .collect(),
+                );
+                p.goal = Some(
+                    base.reference[199]
+                        .position
+                        .iter()
+                        .map(|x| x + r2.range(-0.015, 0.015))
+                        .collect(),
+                );
+            }
             let r = lfd_plan::reproduce(&model, &p).expect("reproduce");
             if r.verification.success {
                 stats[mi].0 += 1;
