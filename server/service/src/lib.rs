@@ -7,6 +7,7 @@
 //! - [`server`]: configuration, binding, health, reflection, graceful shutdown.
 #![warn(missing_docs)]
 
+pub mod auth;
 pub mod convert;
 pub mod engine;
 pub mod error;

@@ -43,6 +43,11 @@ struct Cli {
     /// Seconds between store pings of the health service.
     #[arg(long, env = "LFD_HEALTH_INTERVAL", default_value_t = 5.0)]
     health_interval: f64,
+    /// File of bearer tokens with scopes (`NAME:SCOPES:sha256:HEX` lines;
+    /// see the README). Tokens may also be given in `LFD_AUTH_TOKENS`.
+    /// Without either, authentication is off.
+    #[arg(long, env = "LFD_AUTH_TOKENS_FILE")]
+    auth_tokens: Option<std::path::PathBuf>,
     #[command(subcommand)]
     command: Option<Command>,
 }
@@ -165,6 +170,21 @@ async fn main() -> ExitCode {
         listen: cli.listen,
         limits,
         health_interval: Duration::from_secs_f64(cli.health_interval.max(0.05)),
+        auth: None,
+    };
+    let env_tokens = std::env::var("LFD_AUTH_TOKENS").ok();
+    let config = match lfd_service::auth::AuthConfig::load(cli.auth_tokens.as_deref(), env_tokens.as_deref()) {
+        Ok(auth) => {
+            if let Some(a) = &auth {
+                tracing::info!(tokens = a.len(), "bearer-token authentication on");
+            }
+            ServerConfig { auth: auth.map(std::sync::Arc::new), ..config }
+        }
+        Err(e) => {
+            tracing::error!("{e}");
+            eprintln!("lfd-server: {e}");
+            return ExitCode::from(2);
+        }
     };
     let store = match lfd_service::open_store(&cli.store).await {
         Ok(s) => s,

@@ -28,6 +28,8 @@ pub struct ServerConfig {
     pub limits: Limits,
     /// How often the health service pings the store.
     pub health_interval: Duration,
+    /// Bearer tokens with scopes; `None` = authentication off (see [`crate::auth`]).
+    pub auth: Option<Arc<crate::auth::AuthConfig>>,
 }
 
 impl Default for ServerConfig {
@@ -36,6 +38,7 @@ impl Default for ServerConfig {
             listen: DEFAULT_LISTEN.parse().expect("valid default address"),
             limits: Limits::default(),
             health_interval: Duration::from_secs(5),
+            auth: None,
         }
     }
 }
@@ -253,7 +256,7 @@ pub async fn serve_listener(
     //   let builder = builder.tls_config(tls)?;          // optional TLS
     //   let builder = builder.layer(auth_layer);        // optional tower layer
     // ------------------------------------------------------------------
-    let mut builder = builder;
+    let mut builder = builder.layer(crate::auth::AuthLayer::new(config.auth.clone()));
     let router = builder
         .add_service(health)
         .add_service(reflection)
