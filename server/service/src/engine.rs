@@ -429,11 +429,10 @@ impl Engine {
     ) -> Result<Upload, EngineError> {
         let name = names::parse(name, false)?;
         let head = self.store_ref().head(&name.id).await?;
-        if let Some(e) = etag.as_deref().filter(|e| !e.is_empty()) {
-            if e != head.etag {
+        if let Some(e) = etag.as_deref().filter(|e| !e.is_empty())
+            && e != head.etag {
                 return Err(stale(&name.id, e, &head.etag));
             }
-        }
         Ok(Upload {
             engine: self.clone(),
             id: name.id,
@@ -473,11 +472,10 @@ impl Engine {
         let name = names::parse(name, false)?;
         let etag = etag.filter(|e| !e.is_empty());
         let record = self.store_ref().get(&name.id, None).await?;
-        if let Some(e) = etag {
-            if e != record.etag {
+        if let Some(e) = etag
+            && e != record.etag {
                 return Err(stale(&name.id, e, &record.etag));
             }
-        }
         if record.demonstrations.is_empty() {
             return Err(EngineError::FailedPrecondition(format!(
                 "skill {} has no demonstrations; upload some with UploadDemonstrations before training",
@@ -648,11 +646,10 @@ impl Engine {
             robot: record.robot,
         });
         let mut cache = self.inner.cache.lock().unwrap_or_else(|p| p.into_inner());
-        if cache.len() >= self.inner.limits.model_cache_entries.max(1) {
-            if let Some(k) = cache.keys().next().cloned() {
+        if cache.len() >= self.inner.limits.model_cache_entries.max(1)
+            && let Some(k) = cache.keys().next().cloned() {
                 cache.remove(&k);
             }
-        }
         cache.insert(key, entry.clone());
         Ok(entry)
     }
@@ -673,11 +670,10 @@ impl Engine {
             ));
         }
         let head = self.store_ref().head(&name.id).await?;
-        if let Some(e) = etag {
-            if e != head.etag {
+        if let Some(e) = etag
+            && e != head.etag {
                 return Err(stale(&name.id, e, &head.etag));
             }
-        }
         if revision > head.revision {
             return Err(EngineError::NotFound(format!(
                 "revision {revision} of skill {} not found; the latest is {}",
@@ -702,11 +698,10 @@ impl Engine {
         names::validate_alias(alias)?;
         let etag = etag.filter(|e| !e.is_empty());
         let mut next = self.store_ref().get(&name.id, None).await?;
-        if let Some(e) = etag {
-            if e != next.etag {
+        if let Some(e) = etag
+            && e != next.etag {
                 return Err(stale(&name.id, e, &next.etag));
             }
-        }
         if revision == 0 {
             if next.aliases.remove(alias).is_none() {
                 return Err(EngineError::NotFound(format!(
@@ -997,8 +992,8 @@ fn validate_obstacle(o: &Obstacle, dim: usize) -> Result<(), EngineError> {
 /// the wire) into points of dimension `dim`.
 pub fn split_flat_hulls(obstacles: &mut [Obstacle], dim: usize) -> Result<(), EngineError> {
     for o in obstacles {
-        if let Shape::ConvexHull { points } = &mut o.shape {
-            if points.len() == 1 && points[0].len() != dim {
+        if let Shape::ConvexHull { points } = &mut o.shape
+            && points.len() == 1 && points[0].len() != dim {
                 let flat = std::mem::take(&mut points[0]);
                 if flat.len() % dim != 0 {
                     return Err(EngineError::InvalidArgument(format!(
@@ -1009,7 +1004,6 @@ pub fn split_flat_hulls(obstacles: &mut [Obstacle], dim: usize) -> Result<(), En
                 }
                 *points = flat.chunks(dim).map(|c| c.to_vec()).collect();
             }
-        }
     }
     Ok(())
 }
@@ -1154,11 +1148,10 @@ impl Upload {
             ));
         }
         let record = engine.store_ref().get(&id, None).await?;
-        if let Some(e) = &etag {
-            if *e != record.etag {
+        if let Some(e) = &etag
+            && *e != record.etag {
                 return Err(stale(&id, e, &record.etag));
             }
-        }
         let limits = engine.inner.limits.clone();
         let kept: Vec<StoredDemonstration> = if replace {
             vec![]

@@ -66,7 +66,7 @@ fn hex(s: &str) -> String {
 }
 
 fn unhex(s: &str) -> Option<String> {
-    if s.len() % 2 != 0 {
+    if !s.len().is_multiple_of(2) {
         return None;
     }
     let bytes: Option<Vec<u8>> = (0..s.len())
@@ -87,15 +87,13 @@ impl EmbeddedStore {
     /// with a newer schema version, or a file that is not a redb database.
     pub fn open(path: impl AsRef<Path>) -> Result<Self, StoreError> {
         let path = path.as_ref().to_path_buf();
-        if let Some(parent) = path.parent() {
-            if !parent.as_os_str().is_empty() && !parent.exists() {
-                std::fs::create_dir_all(parent).map_err(|e| {
-                    StoreError::Internal(format!(
-                        "cannot create directory {}: {e}",
-                        parent.display()
-                    ))
-                })?;
-            }
+        if let Some(parent) = path.parent()
+            && !parent.as_os_str().is_empty()
+            && !parent.exists()
+        {
+            std::fs::create_dir_all(parent).map_err(|e| {
+                StoreError::Internal(format!("cannot create directory {}: {e}", parent.display()))
+            })?;
         }
         let db = Database::create(&path).map_err(|e| {
             StoreError::Internal(format!("cannot open store file {}: {e}", path.display()))
@@ -337,14 +335,14 @@ impl SkillStore for EmbeddedStore {
             {
                 let mut heads = tx.open_table(HEADS).map_err(internal)?;
                 let head = read_head(&heads, &next.id)?.ok_or_else(|| not_found(&next.id))?;
-                if let Some(e) = &expected {
-                    if *e != head.etag {
-                        return Err(StoreError::Aborted {
-                            id: next.id,
-                            expected: e.clone(),
-                            current: head.etag,
-                        });
-                    }
+                if let Some(e) = &expected
+                    && *e != head.etag
+                {
+                    return Err(StoreError::Aborted {
+                        id: next.id,
+                        expected: e.clone(),
+                        current: head.etag,
+                    });
                 }
                 if next.revision != head.revision {
                     return Err(StoreError::Aborted {
@@ -378,14 +376,14 @@ impl SkillStore for EmbeddedStore {
             {
                 let mut heads = tx.open_table(HEADS).map_err(internal)?;
                 let head = read_head(&heads, &id)?.ok_or_else(|| not_found(&id))?;
-                if let Some(e) = &expected {
-                    if *e != head.etag {
-                        return Err(StoreError::Aborted {
-                            id,
-                            expected: e.clone(),
-                            current: head.etag,
-                        });
-                    }
+                if let Some(e) = &expected
+                    && *e != head.etag
+                {
+                    return Err(StoreError::Aborted {
+                        id,
+                        expected: e.clone(),
+                        current: head.etag,
+                    });
                 }
                 heads.remove(id.as_str()).map_err(internal)?;
                 let mut revs = tx.open_table(REVISIONS).map_err(internal)?;
@@ -410,6 +408,7 @@ impl SkillStore for EmbeddedStore {
 }
 
 #[cfg(test)]
+#[allow(clippy::map_entry)]
 mod tests {
     use super::*;
     use proptest::prelude::*;
