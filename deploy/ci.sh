@@ -196,7 +196,7 @@ timeout 60 "$LFD" skill list --server "$SERVER" --json >"$WORK/skills1.json" || 
 # ---- 7. clean stop, restart on the same volume, clean stop ----------------------------
 stop_cleanly
 log "stopped cleanly (exit code 0) in ${STOP_S} s"
-podman rm "$NAME" >/dev/null
+podman rm "$NAME" >/dev/null 2>&1 || die "podman rm $NAME failed"
 t=$(now)
 "${RUN[@]}" >/dev/null 2>"$WORK/run.log" || { cat "$WORK/run.log" >&2; die "podman run (restart) failed"; }
 wait_healthy "$t"
