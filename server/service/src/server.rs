@@ -249,7 +249,9 @@ pub async fn serve_listener(
         }
     });
 
-    let incoming = tokio_stream::wrappers::TcpListenerStream::new(listener);
+    // TCP_NODELAY: without it, multi-segment responses (a Reproduce answer is
+    // ~10 KB) wait ~40 ms for Nagle + delayed ACK on loopback.
+    let incoming = tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true));
     let builder = tonic::transport::Server::builder();
     // ------------------------------------------------------------------
     // HOOK(helper G, fleet): TLS and authentication are applied here:
