@@ -23,11 +23,19 @@ impl Drop for Kill {
 }
 
 fn which(bin: &str) -> Option<PathBuf> {
-    std::env::var_os("PATH")?.to_str()?.split(':').map(|d| Path::new(d).join(bin)).find(|p| p.is_file())
+    std::env::var_os("PATH")?
+        .to_str()?
+        .split(':')
+        .map(|d| Path::new(d).join(bin))
+        .find(|p| p.is_file())
 }
 
 fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+    TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
 }
 
 fn wait_port(port: u16, what: &str, child: &mut Child) {
@@ -36,7 +44,10 @@ fn wait_port(port: u16, what: &str, child: &mut Child) {
         if let Ok(Some(s)) = child.try_wait() {
             panic!("{what} exited early: {s}");
         }
-        assert!(t0.elapsed() < Duration::from_secs(30), "{what} did not listen on {port}");
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "{what} did not listen on {port}"
+        );
         std::thread::sleep(Duration::from_millis(50));
     }
 }
@@ -49,16 +60,21 @@ fn bin_dir() -> PathBuf {
 
 fn bin(name: &str) -> PathBuf {
     let p = bin_dir().join(name);
-    assert!(p.is_file(), "{} not built: run `cargo build --bins` first", p.display());
+    assert!(
+        p.is_file(),
+        "{} not built: run `cargo build --bins` first",
+        p.display()
+    );
     p
 }
 
 fn record(path: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(path).unwrap_or_else(|_| "{}".into())).unwrap_or(Value::Null)
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap_or_else(|_| "{}".into()))
+        .unwrap_or(Value::Null)
 }
 
 fn run_bridge(args: &[&str], master: &str, timeout: Duration) -> (i32, Value, String) {
-    let mut child = Command::new(bin("sawyer-bridge"))
+    let child = Command::new(bin("sawyer-bridge"))
         .args(args)
         .env("ROS_MASTER_URI", master)
         .env("ROS_IP", "127.0.0.1")
@@ -66,18 +82,19 @@ fn run_bridge(args: &[&str], master: &str, timeout: Duration) -> (i32, Value, St
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let t0 = Instant::now();
-    loop {
-        if child.try_wait().unwrap().is_some() {
-            break;
-        }
-        if t0.elapsed() > timeout {
-            let _ = child.kill();
+    // Read the pipes while waiting (a dry-run prints more than a pipe buffer).
+    let pid = child.id();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(child.wait_with_output());
+    });
+    let out = match rx.recv_timeout(timeout) {
+        Ok(o) => o.unwrap(),
+        Err(_) => {
+            let _ = Command::new("kill").arg("-9").arg(pid.to_string()).status();
             panic!("sawyer-bridge {args:?} did not finish within {timeout:?}");
         }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    let out = child.wait_with_output().unwrap();
+    };
     let stdout = String::from_utf8_lossy(&out.stdout).to_string();
     let stderr = String::from_utf8_lossy(&out.stderr).to_string();
     let json = serde_json::from_str(stdout.trim()).unwrap_or(Value::Null);
@@ -90,13 +107,18 @@ fn demo(k: usize) -> Vec<pb::Sample> {
         .map(|i| {
             let s = i as f64 / (n - 1) as f64;
             let bump = 0.03 * (std::f64::consts::PI * s).sin() * (1.0 + 0.2 * k as f64);
-            pb::Sample { t: 2.0 * s, values: vec![-0.12 + 0.24 * s, -0.1 + 0.2 * s + bump] }
+            pb::Sample {
+                t: 2.0 * s,
+                values: vec![-0.12 + 0.24 * s, -0.1 + 0.2 * s + bump],
+            }
         })
         .collect()
 }
 
 async fn train_skill(server: &str) {
-    let mut c = pb::skill_service_client::SkillServiceClient::connect(server.to_string()).await.unwrap();
+    let mut c = pb::skill_service_client::SkillServiceClient::connect(server.to_string())
+        .await
+        .unwrap();
     let skill = pb::Skill {
         dimension: 2,
         description: "sawyer e2e".into(),
@@ -104,11 +126,19 @@ async fn train_skill(server: &str) {
             model: "sawyer".into(),
             urdf: String::new(),
             tip_frame: "right_hand".into(),
-            table: Some(pb::TableFrame { origin: vec![0.65, 0.0, 0.05], yaw: 0.0 }),
+            table: Some(pb::TableFrame {
+                origin: vec![0.65, 0.0, 0.05],
+                yaw: 0.0,
+            }),
         }),
         ..Default::default()
     };
-    c.create_skill(pb::CreateSkillRequest { skill_id: "sweep".into(), skill: Some(skill) }).await.unwrap();
+    c.create_skill(pb::CreateSkillRequest {
+        skill_id: "sweep".into(),
+        skill: Some(skill),
+    })
+    .await
+    .unwrap();
     let msgs: Vec<pb::UploadDemonstrationsRequest> = (0..3)
         .map(|k| pb::UploadDemonstrationsRequest {
             skill: "skills/sweep".into(),
@@ -121,7 +151,11 @@ async fn train_skill(server: &str) {
             ..Default::default()
         })
         .collect();
-    c.upload_demonstrations(tokio_stream::iter(msgs)).await.unwrap();
+    eprintln!("sawyer e2e: created; uploading");
+    c.upload_demonstrations(tokio_stream::iter(msgs))
+        .await
+        .unwrap();
+    eprintln!("sawyer e2e: uploaded; training");
     let mut stream = c
         .train_skill(pb::TrainSkillRequest {
             name: "skills/sweep".into(),
@@ -135,28 +169,41 @@ async fn train_skill(server: &str) {
         .await
         .unwrap()
         .into_inner();
+    // Stop reading at the final skill (the last message by contract).
     let mut trained = false;
     while let Some(m) = stream.message().await.unwrap() {
         if let Some(pb::train_skill_response::Event::Skill(_)) = m.event {
             trained = true;
+            break;
         }
     }
     assert!(trained, "TrainSkill ended without the trained skill");
 }
 
 fn check_record(rec: &Value, what: &str) {
-    assert_eq!(rec["velocity_violations"], 0, "{what}: velocity violations: {rec}");
-    assert_eq!(rec["position_violations"], 0, "{what}: position violations: {rec}");
+    assert_eq!(
+        rec["velocity_violations"], 0,
+        "{what}: velocity violations: {rec}"
+    );
+    assert_eq!(
+        rec["position_violations"], 0,
+        "{what}: position violations: {rec}"
+    );
     let ratio = rec["max_velocity_ratio"].as_f64().unwrap();
-    assert!(ratio <= 1.0, "{what}: a joint exceeded its velocity limit ({ratio} of the limit)");
+    assert!(
+        ratio <= 1.0,
+        "{what}: a joint exceeded its velocity limit ({ratio} of the limit)"
+    );
     assert!(ratio > 0.0, "{what}: nothing moved");
 }
 
 fn final_joints(rec: &Value) -> Vec<f64> {
-    ["right_j0", "right_j1", "right_j2", "right_j3", "right_j4", "right_j5", "right_j6"]
-        .iter()
-        .map(|n| rec["final_joints"][n].as_f64().unwrap())
-        .collect()
+    [
+        "right_j0", "right_j1", "right_j2", "right_j3", "right_j4", "right_j5", "right_j6",
+    ]
+    .iter()
+    .map(|n| rec["final_joints"][n].as_f64().unwrap())
+    .collect()
 }
 
 #[tokio::test(flavor = "multi_thread")]
@@ -165,7 +212,10 @@ async fn bridge_executes_a_skill_on_the_fake_sawyer() {
         println!("skipped: rosmaster not installed");
         return;
     }
-    let repo = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf();
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf();
     let tmp = tempfile::tempdir().unwrap();
     let ros_home = tmp.path().join("ros");
     std::fs::create_dir_all(&ros_home).unwrap();
@@ -194,6 +244,8 @@ async fn bridge_executes_a_skill_on_the_fake_sawyer() {
         .arg(&rec_path)
         .arg("--estop-file")
         .arg(&estop_path)
+        .arg("--gen-dir")
+        .arg(tmp.path().join("genpy"))
         .env("ROS_MASTER_URI", &master)
         .env("ROS_IP", "127.0.0.1")
         .env("ROS_HOME", &ros_home)
@@ -206,7 +258,10 @@ async fn bridge_executes_a_skill_on_the_fake_sawyer() {
         if let Ok(Some(s)) = f.try_wait() {
             panic!("fake_sawyer.py exited: {s}");
         }
-        assert!(t0.elapsed() < Duration::from_secs(30), "fake Sawyer did not start");
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "fake Sawyer did not start"
+        );
         std::thread::sleep(Duration::from_millis(50));
     }
     let _fake = Kill(f);
@@ -224,9 +279,15 @@ async fn bridge_executes_a_skill_on_the_fake_sawyer() {
         .unwrap();
     wait_port(sport, "lfd-server", &mut s);
     let _server = Kill(s);
-    train_skill(&server).await;
+    eprintln!("sawyer e2e: training");
+    tokio::time::timeout(Duration::from_secs(60), train_skill(&server))
+        .await
+        .expect("training the skill took over 60 s");
+    eprintln!("sawyer e2e: trained; dry run");
 
-    let base = ["--server", &server, "--skill", "sweep", "--table", TABLE, "--json"];
+    let base = [
+        "--server", &server, "--skill", "sweep", "--table", TABLE, "--json",
+    ];
     let long = Duration::from_secs(90);
 
     // Dry run: the trajectory, FK within 1 mm of the planned path.
@@ -241,15 +302,31 @@ async fn bridge_executes_a_skill_on_the_fake_sawyer() {
     assert!(dry["max_tracking_error"].as_f64().unwrap() < 1e-3);
     let chain = lfd_kinematics::sawyer::chain("right_hand").unwrap();
     for (p, c) in points.iter().zip(cart) {
-        let q: Vec<f64> = p["positions"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+        let q: Vec<f64> = p["positions"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
         let t = chain.fk(&q).unwrap().translation.vector;
-        let d = ((t.x - c[0].as_f64().unwrap()).powi(2) + (t.y - c[1].as_f64().unwrap()).powi(2) + (t.z - c[2].as_f64().unwrap()).powi(2)).sqrt();
+        let d = ((t.x - c[0].as_f64().unwrap()).powi(2)
+            + (t.y - c[1].as_f64().unwrap()).powi(2)
+            + (t.z - c[2].as_f64().unwrap()).powi(2))
+        .sqrt();
         assert!(d < 1e-3, "FK of a point is {d} m from the path");
-        assert!((t.z - 0.05).abs() < 1e-3, "2-D skill not on the table plane");
+        assert!(
+            (t.z - 0.05).abs() < 1e-3,
+            "2-D skill not on the table plane"
+        );
     }
-    let goal_q: Vec<f64> =
-        points.last().unwrap()["positions"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    let goal_q: Vec<f64> = points.last().unwrap()["positions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
 
+    eprintln!("sawyer e2e: stream mode");
     // Stream mode.
     let mut a = base.to_vec();
     a.extend(["--mode", "stream"]);
@@ -261,10 +338,14 @@ async fn bridge_executes_a_skill_on_the_fake_sawyer() {
     check_record(&rec, "stream");
     let fin = final_joints(&rec);
     for (a, b) in fin.iter().zip(&goal_q) {
-        assert!((a - b).abs() < 0.01, "stream: final joints {fin:?} vs planned {goal_q:?}");
+        assert!(
+            (a - b).abs() < 0.01,
+            "stream: final joints {fin:?} vs planned {goal_q:?}"
+        );
     }
     assert!(rec["commands_received"].as_u64().unwrap() > 50);
 
+    eprintln!("sawyer e2e: action mode");
     // Action mode (from where stream mode ended: the approach goes back to the start).
     let mut a = base.to_vec();
     a.extend(["--mode", "action"]);
@@ -277,9 +358,13 @@ async fn bridge_executes_a_skill_on_the_fake_sawyer() {
     assert_eq!(rec["goals_succeeded"], 1, "{rec}");
     let fin = final_joints(&rec);
     for (a, b) in fin.iter().zip(&goal_q) {
-        assert!((a - b).abs() < 0.01, "action: final joints {fin:?} vs planned {goal_q:?}");
+        assert!(
+            (a - b).abs() < 0.01,
+            "action: final joints {fin:?} vs planned {goal_q:?}"
+        );
     }
 
+    eprintln!("sawyer e2e: e-stop");
     // E-stop during a run: the bridge stops with a clear error.
     let mut a = base.to_vec();
     a.extend(["--mode", "stream"]);
@@ -292,7 +377,10 @@ async fn bridge_executes_a_skill_on_the_fake_sawyer() {
     });
     let t0 = Instant::now();
     while record(&rec_path)["commands_received"].as_u64().unwrap_or(0) < before + 30 {
-        assert!(t0.elapsed() < Duration::from_secs(60), "bridge never started streaming");
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "bridge never started streaming"
+        );
         std::thread::sleep(Duration::from_millis(20));
     }
     std::fs::write(&estop_path, b"").unwrap();
@@ -303,6 +391,9 @@ async fn bridge_executes_a_skill_on_the_fake_sawyer() {
     assert!(msg.contains("e-stop"), "{msg}");
     std::thread::sleep(Duration::from_millis(300));
     let rec = record(&rec_path);
-    assert!(rec["stop_received"].as_u64().unwrap() >= 1, "no stop sent: {rec}");
+    assert!(
+        rec["stop_received"].as_u64().unwrap() >= 1,
+        "no stop sent: {rec}"
+    );
     check_record(&rec, "e-stop");
 }

@@ -334,11 +334,16 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--msgs", required=True, help="clients/sawyer-bridge/msgs")
     ap.add_argument("--record", default="", help="JSON file for the record")
+    ap.add_argument("--gen-dir", default="", help="where to generate the message modules (default: a temp dir)")
     ap.add_argument("--estop-file", default="", help="an e-stop is injected when this file appears")
     args, _ = ap.parse_known_args()
-    out = tempfile.mkdtemp(prefix="fake_sawyer_msgs_")
-    import atexit, shutil
-    atexit.register(shutil.rmtree, out, True)
+    if args.gen_dir:
+        out = args.gen_dir
+        os.makedirs(out, exist_ok=True)
+    else:
+        out = tempfile.mkdtemp(prefix="fake_sawyer_msgs_")
+        import atexit, shutil
+        atexit.register(shutil.rmtree, out, True)
     generate_messages(args.msgs, out)
     node = FakeSawyer(args)
     print("fake_sawyer: ready", flush=True)

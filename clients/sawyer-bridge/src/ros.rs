@@ -52,6 +52,8 @@ struct Latest {
     joints: Option<(Instant, Vec<f64>)>,
     state: Option<intera_core_msgs::RobotAssemblyState>,
     result: Option<(u8, i32, String)>,
+    /// The action server reported our goal active (or done).
+    active: bool,
     missing: Option<String>,
 }
 
@@ -263,16 +265,38 @@ where
                 )
                 .await
                 .map_err(|e| format!("subscribe {ACTION}/result: {e}"))?;
-            let latest = latest.clone();
+            let latest1 = latest.clone();
             tokio::spawn(async move {
                 while let Some(m) = res.next().await {
                     let Ok(m) = m else { continue };
-                    if m.status.goal_id.id.starts_with("sawyer_bridge-") {
-                        latest.lock().expect("lock").result = Some((
+                    if m.status
+                        .goal_id
+                        .id
+                        .starts_with(&format!("sawyer_bridge-{}-", std::process::id()))
+                    {
+                        latest1.lock().expect("lock").result = Some((
                             m.status.status,
                             m.result.error_code,
                             m.result.error_string.clone(),
                         ));
+                    }
+                }
+            });
+            let mut status = nh
+                .subscribe::<actionlib_msgs::GoalStatusArray>(&format!("{ACTION}/status"), 10)
+                .await
+                .map_err(|e| format!("subscribe {ACTION}/status: {e}"))?;
+            let latest2 = latest.clone();
+            let mine = format!("sawyer_bridge-{}-", std::process::id());
+            tokio::spawn(async move {
+                while let Some(m) = status.next().await {
+                    let Ok(m) = m else { continue };
+                    // actionlib: 0 PENDING, 1 ACTIVE, 2.. terminal.
+                    if m.status_list
+                        .iter()
+                        .any(|s| s.goal_id.id.starts_with(&mine) && s.status >= 1)
+                    {
+                        latest2.lock().expect("lock").active = true;
                     }
                 }
             });
@@ -360,12 +384,37 @@ where
             .map_err(|e| format!("publish goal: {e}"))?;
     }
 
-    let start = Instant::now();
+    // Action mode: the clock starts when the server reports the goal active
+    // (servers take a moment to accept a goal; tracking from the publish time
+    // would count that latency as a tracking error).
+    let mut start = Instant::now();
+    let mut started = mode == Mode::Stream;
     let mut tick = tokio::time::interval(Duration::from_millis(10));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let mut settle_since: Option<Instant> = None;
     let outcome: Result<(), String> = loop {
         tick.tick().await;
+        if !started {
+            let (active, done, state) = {
+                let l = latest.lock().expect("lock");
+                (l.active, l.result.is_some(), l.state.clone())
+            };
+            if let Some(s) = &state
+                && let Some(f) = fault(s)
+            {
+                break Err(f);
+            }
+            if active || done {
+                started = true;
+                start = Instant::now();
+            } else if start.elapsed() > Duration::from_secs(5) {
+                break Err(format!(
+                    "the action server on {ACTION} did not accept the goal within 5 s"
+                ));
+            } else {
+                continue;
+            }
+        }
         let t = start.elapsed().as_secs_f64();
         let (desired, _) = sample(&traj.points, t);
         if let Some(p) = &cmd_pub {
