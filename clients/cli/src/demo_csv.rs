@@ -132,13 +132,13 @@ pub fn parse(file: &str, id: &str, text: &str) -> Result<DemoFile> {
             Ok(v)
         };
         let t = num(t_col)?;
-        if let Some(&prev) = times.last() {
-            if t <= prev {
-                bail!(
-                    "{file}:{line}:{}: t = {t} is not after the previous sample's t = {prev}; times must be strictly increasing",
-                    t_col + 1
-                );
-            }
+        if let Some(&prev) = times.last()
+            && t <= prev
+        {
+            bail!(
+                "{file}:{line}:{}: t = {t} is not after the previous sample's t = {prev}; times must be strictly increasing",
+                t_col + 1
+            );
         }
         let row = cols.iter().map(|&c| num(c)).collect::<Result<Vec<_>>>()?;
         times.push(t);

@@ -324,17 +324,16 @@ async fn run(cli: Cli) -> Result<()> {
                         );
                     } else {
                         println!(
-                            "{:<32} {:>3} {:>9} {:>10} {:>5}",
-                            "NAME", "DIM", "REVISION", "STATE", "DEMOS"
+                            "{:<40} {:>3} {:>9} {:>10}",
+                            "NAME", "DIM", "REVISION", "STATE"
                         );
                         for s in &skills {
                             println!(
-                                "{:<32} {:>3} {:>9} {:>10} {:>5}",
+                                "{:<40} {:>3} {:>9} {:>10}",
                                 short_name(&s.name),
                                 s.dimension,
                                 s.revision,
                                 skill_json(s)["state"].as_str().unwrap_or(""),
-                                s.demonstrations.len()
                             );
                         }
                     }

@@ -257,8 +257,7 @@ impl Figure {
         for ob in &self.obstacles {
             let style =
                 r##"fill="#d62728" fill-opacity="0.35" stroke="#a01010" stroke-width="1.5""##;
-            let label_at: P2;
-            match &ob.shape {
+            let label_at: P2 = match &ob.shape {
                 Shape::Sphere { center, radius } => {
                     let (x, y) = px(xy(center));
                     let _ = writeln!(
@@ -266,7 +265,7 @@ impl Figure {
                         r#"<circle cx="{x:.2}" cy="{y:.2}" r="{:.2}" {style}/>"#,
                         radius * s
                     );
-                    label_at = xy(center);
+                    xy(center)
                 }
                 Shape::Box {
                     center,
@@ -277,7 +276,7 @@ impl Figure {
                     let corners = box_corners_xy(center, half_extents, *yaw, *orientation);
                     let hull = convex_hull(&corners);
                     let _ = writeln!(o, r#"<polygon points="{}" {style}/>"#, poly(&hull));
-                    label_at = xy(center);
+                    xy(center)
                 }
                 Shape::Capsule { a, b, radius } => {
                     let (x1, y1) = px(xy(a));
@@ -287,19 +286,19 @@ impl Figure {
                         r##"<line x1="{x1:.2}" y1="{y1:.2}" x2="{x2:.2}" y2="{y2:.2}" stroke="#d62728" stroke-opacity="0.45" stroke-width="{:.2}" stroke-linecap="round"/>"##,
                         2.0 * radius * s
                     );
-                    label_at = [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0];
+                    [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0]
                 }
                 Shape::ConvexHull { points } => {
                     let pts: Vec<P2> = points.iter().map(|p| xy(p)).collect();
                     let hull = convex_hull(&pts);
                     let _ = writeln!(o, r#"<polygon points="{}" {style}/>"#, poly(&hull));
                     let n = pts.len().max(1) as f64;
-                    label_at = [
+                    [
                         pts.iter().map(|p| p[0]).sum::<f64>() / n,
                         pts.iter().map(|p| p[1]).sum::<f64>() / n,
-                    ];
+                    ]
                 }
-            }
+            };
             let (x, y) = px(label_at);
             let _ = writeln!(
                 o,
@@ -397,7 +396,13 @@ impl Figure {
                 lx = M;
                 ly += 20.0;
             }
-            let _ = writeln!(o, r##"<rect x="{lx:.1}" y="{:.1}" width="14" height="8" fill="{c}" fill-opacity="{op}"/><text x="{:.1}" y="{ly:.1}" font-size="12" fill="#222">{}</text>"##, ly - 9.0, lx + 18.0, xml(t));
+            let _ = writeln!(
+                o,
+                r##"<rect x="{lx:.1}" y="{:.1}" width="14" height="8" fill="{c}" fill-opacity="{op}"/><text x="{:.1}" y="{ly:.1}" font-size="12" fill="#222">{}</text>"##,
+                ly - 9.0,
+                lx + 18.0,
+                xml(t)
+            );
             lx += w;
         }
         o.push_str("</svg>\n");

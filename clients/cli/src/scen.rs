@@ -162,10 +162,8 @@ pub async fn run_via_rpc(
         Ok::<_, anyhow::Error>((repro, timing, trained.model))
     }
     .await;
-    if cleanup {
-        if let Err(e) = rpc::delete(client, &name).await {
-            ui.line(format!("warning: could not delete {name}: {e}"));
-        }
+    if cleanup && let Err(e) = rpc::delete(client, &name).await {
+        ui.line(format!("warning: could not delete {name}: {e}"));
     }
     out
 }

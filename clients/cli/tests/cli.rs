@@ -145,14 +145,25 @@ struct TestServer {
 }
 
 fn test_server() -> TestServer {
-    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("s.redb").display().to_string();
     let handle = rt.block_on(async {
         let store = lfd_service::open_store(&path).await.unwrap();
-        lfd_service::spawn(lfd_service::ServerConfig::ephemeral(), store).await.unwrap()
+        lfd_service::spawn(lfd_service::ServerConfig::ephemeral(), store)
+            .await
+            .unwrap()
     });
-    TestServer { url: handle.url(), _rt: rt, _handle: handle, _dir: dir }
+    TestServer {
+        url: handle.url(),
+        _rt: rt,
+        _handle: handle,
+        _dir: dir,
+    }
 }
 
 #[test]
@@ -160,12 +171,18 @@ fn skill_lifecycle_over_rpc_with_json_output() {
     let srv = test_server();
     let dir = tempfile::tempdir().unwrap();
     // Demonstrations as CSV files, from the small test scenario.
-    let sc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(data("sweep-0.json")).unwrap()).unwrap();
+    let sc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(data("sweep-0.json")).unwrap()).unwrap();
     let mut files = vec![];
     for (i, d) in sc["demonstrations"].as_array().unwrap().iter().enumerate() {
         let mut text = String::from("t,x,y\n");
         for s in d["samples"].as_array().unwrap() {
-            let s: Vec<String> = s.as_array().unwrap().iter().map(|v| v.to_string()).collect();
+            let s: Vec<String> = s
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.to_string())
+                .collect();
             text.push_str(&s.join(","));
             text.push('\n');
         }
@@ -174,15 +191,32 @@ fn skill_lifecycle_over_rpc_with_json_output() {
         files.push(p.display().to_string());
     }
     let obs = dir.path().join("obstacles.json");
-    std::fs::write(&obs, serde_json::json!({"obstacles": sc["obstacles"]}).to_string()).unwrap();
+    std::fs::write(
+        &obs,
+        serde_json::json!({"obstacles": sc["obstacles"]}).to_string(),
+    )
+    .unwrap();
     let s = srv.url.as_str();
 
-    let o = lfd(&["--server", s, "--json", "skill", "create", "cli-test", "--dimension", "2"]);
+    let o = lfd(&[
+        "--server",
+        s,
+        "--json",
+        "skill",
+        "create",
+        "cli-test",
+        "--dimension",
+        "2",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(one_json(&o)["name"], "skills/cli-test");
     let o = lfd(&["skill", "create", "cli-test", "--server", s]);
     assert!(!o.status.success());
-    assert!(stderr(&o).starts_with("error: ALREADY_EXISTS: "), "{}", stderr(&o));
+    assert!(
+        stderr(&o).starts_with("error: ALREADY_EXISTS: "),
+        "{}",
+        stderr(&o)
+    );
 
     let mut up = vec!["demo", "upload", "cli-test", "--server", s, "--json"];
     up.extend(files.iter().map(|f| f.as_str()));
@@ -190,13 +224,31 @@ fn skill_lifecycle_over_rpc_with_json_output() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(one_json(&o)["demonstrations_received"], 3);
 
-    let o = lfd(&["train", "cli-test", "--components", "6", "--server", s, "--json"]);
+    let o = lfd(&[
+        "train",
+        "cli-test",
+        "--components",
+        "6",
+        "--server",
+        s,
+        "--json",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let v = one_json(&o);
     assert_eq!(v["state"], "trained");
     assert_eq!(v["training_report"]["components"], 6);
 
-    let o = lfd(&["reproduce", "cli-test", "--obstacles", obs.to_str().unwrap(), "--steps", "120", "--server", s, "--json"]);
+    let o = lfd(&[
+        "reproduce",
+        "cli-test",
+        "--obstacles",
+        obs.to_str().unwrap(),
+        "--steps",
+        "120",
+        "--server",
+        s,
+        "--json",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let v = one_json(&o);
     assert_eq!(v["trajectory"].as_array().unwrap().len(), 120);
@@ -207,17 +259,37 @@ fn skill_lifecycle_over_rpc_with_json_output() {
     assert_eq!(one_json(&o)["skills"].as_array().unwrap().len(), 1);
 
     let png = dir.path().join("p.svg");
-    let o = lfd(&["plot", "cli-test", "--obstacles", obs.to_str().unwrap(), "--out", png.to_str().unwrap(), "--server", s]);
+    let o = lfd(&[
+        "plot",
+        "cli-test",
+        "--obstacles",
+        obs.to_str().unwrap(),
+        "--out",
+        png.to_str().unwrap(),
+        "--server",
+        s,
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(std::fs::read_to_string(&png).unwrap().starts_with("<svg"));
 
     // scenario run through the RPCs of the given server.
-    let o = lfd(&["scenario", "run", data("sweep-0.json").to_str().unwrap(), "--server", s, "--json"]);
+    let o = lfd(&[
+        "scenario",
+        "run",
+        data("sweep-0.json").to_str().unwrap(),
+        "--server",
+        s,
+        "--json",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(one_json(&o)["verification"]["success"], true);
 
     let o = lfd(&["skill", "delete", "cli-test", "--server", s]);
     assert!(o.status.success());
     let o = lfd(&["skill", "get", "cli-test", "--server", s]);
-    assert!(stderr(&o).starts_with("error: NOT_FOUND: "), "{}", stderr(&o));
+    assert!(
+        stderr(&o).starts_with("error: NOT_FOUND: "),
+        "{}",
+        stderr(&o)
+    );
 }
