@@ -563,9 +563,11 @@ async fn train_skill(c: &mut SkillServiceClient<Channel>, id: &str) -> pb::Skill
     .await
     .unwrap();
     let name = format!("skills/{id}");
+    eprintln!("fleet: created {id}");
     c.upload_demonstrations(tokio_stream::iter(demo_requests(&name)))
         .await
         .unwrap();
+    eprintln!("fleet: uploaded {id}");
     let mut stream = c
         .train_skill(pb::TrainSkillRequest {
             name: name.clone(),
@@ -582,7 +584,9 @@ async fn train_skill(c: &mut SkillServiceClient<Channel>, id: &str) -> pb::Skill
     let mut last = None;
     while let Some(ev) = stream.message().await.unwrap() {
         if let Some(pb::train_skill_response::Event::Skill(s)) = ev.event {
+            // The skill is the last message (the stream may stay open a moment).
             last = Some(s);
+            break;
         }
     }
     last.expect("training ends with the trained skill")
@@ -616,9 +620,11 @@ async fn two_replicas_share_skills_revisions_and_aliases() {
     wait_health(&ra, SERVING, Duration::from_secs(10)).await;
     wait_health(&rb, SERVING, Duration::from_secs(10)).await;
     let (mut a, mut b) = (client(&ra).await, client(&rb).await);
+    eprintln!("fleet: replicas serving");
 
     // Trained through A, reproduced identically through A and B.
     let trained = train_skill(&mut a, "reach").await;
+    eprintln!("fleet: trained");
     assert!(trained.model.is_some());
     let via_a = a
         .reproduce(reproduce_req("skills/reach", 0))
@@ -653,6 +659,7 @@ async fn two_replicas_share_skills_revisions_and_aliases() {
     // Retrain through B with another K: a new revision; pinning the old one
     // still reproduces the old answer.
     let old_rev = trained.revision;
+    eprintln!("fleet: reproduced on both");
     let mut stream = b
         .train_skill(pb::TrainSkillRequest {
             name: "skills/reach".into(),
@@ -666,7 +673,11 @@ async fn two_replicas_share_skills_revisions_and_aliases() {
         .await
         .unwrap()
         .into_inner();
-    while stream.message().await.unwrap().is_some() {}
+    while let Some(ev) = stream.message().await.unwrap() {
+        if matches!(ev.event, Some(pb::train_skill_response::Event::Skill(_))) {
+            break;
+        }
+    }
     let revs = a
         .list_skill_revisions(pb::ListSkillRevisionsRequest {
             name: "skills/reach".into(),
@@ -693,6 +704,7 @@ async fn two_replicas_share_skills_revisions_and_aliases() {
     assert_eq!(pinned.revision, old_rev);
     assert_eq!(positions(&pinned), positions(&via_a));
 
+    eprintln!("fleet: retrained");
     // Alias `production` at the old revision, followed through the other replica.
     a.set_skill_alias(pb::SetSkillAliasRequest {
         name: "skills/reach".into(),
@@ -733,6 +745,7 @@ async fn two_replicas_share_skills_revisions_and_aliases() {
     assert_eq!(latest.revision, rolled.revision);
     assert_eq!(positions(&latest), positions(&via_a));
 
+    eprintln!("fleet: rolled back");
     // 16 concurrent writers across both replicas, 3 attempts each, every
     // attempt conditional on the etag it read: each lands as a new revision or
     // is refused with ABORTED, and no acknowledged write is lost.
@@ -835,8 +848,9 @@ async fn two_replicas_share_skills_revisions_and_aliases() {
         won.len(),
         all.revisions.len()
     );
-    ra.shutdown().await.unwrap();
-    rb.shutdown().await.unwrap();
+    // Dropping the handles stops the servers without waiting for open
+    // connections (a graceful shutdown waits for every client to leave).
+    drop((ra, rb));
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
@@ -1019,6 +1033,7 @@ async fn database_crash_mid_load_loses_nothing_and_replicas_recover() {
         .into_inner();
     assert_eq!(positions(&again), reference);
     let _ = pg.dir();
-    ra.shutdown().await.unwrap();
-    rb.shutdown().await.unwrap();
+    // Dropping the handles stops the servers without waiting for open
+    // connections (a graceful shutdown waits for every client to leave).
+    drop((ra, rb));
 }
