@@ -1037,3 +1037,292 @@ async fn database_crash_mid_load_loses_nothing_and_replicas_recover() {
     // connections (a graceful shutdown waits for every client to leave).
     drop((ra, rb));
 }
+
+// ---------------------------------------------------------------------------
+// Authentication: every RPC, over real gRPC.
+// ---------------------------------------------------------------------------
+
+type AuthClient = SkillServiceClient<
+    tonic::service::interceptor::InterceptedService<
+        Channel,
+        Box<dyn FnMut(tonic::Request<()>) -> Result<tonic::Request<()>, tonic::Status> + Send>,
+    >,
+>;
+
+async fn auth_client(url: &str, token: Option<&str>) -> AuthClient {
+    let ch = tonic::transport::Endpoint::from_shared(url.to_string())
+        .unwrap()
+        .connect()
+        .await
+        .unwrap();
+    let header = token.map(|t| {
+        format!("Bearer {t}")
+            .parse::<tonic::metadata::MetadataValue<_>>()
+            .unwrap()
+    });
+    let f: Box<dyn FnMut(tonic::Request<()>) -> Result<tonic::Request<()>, tonic::Status> + Send> =
+        Box::new(move |mut r: tonic::Request<()>| {
+            if let Some(h) = &header {
+                r.metadata_mut().insert("authorization", h.clone());
+            }
+            Ok(r)
+        });
+    SkillServiceClient::with_interceptor(ch, f)
+}
+
+fn code<T>(r: Result<T, tonic::Status>) -> tonic::Code {
+    r.map(|_| tonic::Code::Ok).unwrap_or_else(|s| s.code())
+}
+
+/// Calls every RPC of `lfd.v1.SkillService` once; returns (method, scope needed, code).
+async fn call_every_rpc(c: &mut AuthClient) -> Vec<(&'static str, &'static str, tonic::Code)> {
+    let n = || "skills/auth-x".to_string();
+    vec![
+        (
+            "GetSkill",
+            "read",
+            code(
+                c.get_skill(pb::GetSkillRequest {
+                    name: n(),
+                    revision: 0,
+                })
+                .await,
+            ),
+        ),
+        (
+            "ListSkills",
+            "read",
+            code(c.list_skills(pb::ListSkillsRequest::default()).await),
+        ),
+        (
+            "Reproduce",
+            "read",
+            code(c.reproduce(reproduce_req(&n(), 0)).await),
+        ),
+        (
+            "ListSkillRevisions",
+            "read",
+            code(
+                c.list_skill_revisions(pb::ListSkillRevisionsRequest {
+                    name: n(),
+                    ..Default::default()
+                })
+                .await,
+            ),
+        ),
+        (
+            "CreateSkill",
+            "write",
+            code(
+                c.create_skill(pb::CreateSkillRequest {
+                    skill_id: "auth-y".into(),
+                    skill: Some(pb::Skill {
+                        dimension: 2,
+                        ..Default::default()
+                    }),
+                })
+                .await,
+            ),
+        ),
+        (
+            "UploadDemonstrations",
+            "write",
+            code(
+                c.upload_demonstrations(tokio_stream::iter(demo_requests(&n())))
+                    .await,
+            ),
+        ),
+        (
+            "TrainSkill",
+            "write",
+            code(
+                c.train_skill(pb::TrainSkillRequest {
+                    name: n(),
+                    ..Default::default()
+                })
+                .await,
+            ),
+        ),
+        (
+            "RollbackSkill",
+            "write",
+            code(
+                c.rollback_skill(pb::RollbackSkillRequest {
+                    name: n(),
+                    revision: 1,
+                    etag: String::new(),
+                })
+                .await,
+            ),
+        ),
+        (
+            "DeleteSkill",
+            "admin",
+            code(
+                c.delete_skill(pb::DeleteSkillRequest {
+                    name: "skills/auth-gone".into(),
+                    etag: String::new(),
+                })
+                .await,
+            ),
+        ),
+        (
+            "SetSkillAlias",
+            "admin",
+            code(
+                c.set_skill_alias(pb::SetSkillAliasRequest {
+                    name: n(),
+                    alias: "production".into(),
+                    revision: 1,
+                    etag: String::new(),
+                })
+                .await,
+            ),
+        ),
+    ]
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn auth_scopes_are_enforced_on_every_rpc() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = lfd_service::open_store(dir.path().join("s.redb").to_str().unwrap())
+        .await
+        .unwrap();
+    let tokens = format!(
+        "reader:read:sha256:{}\nwriter:write:wtok\nroot:admin:atok\n",
+        lfd_service::auth::token_sha256_hex("rtok")
+    );
+    let auth = lfd_service::auth::AuthConfig::parse(&tokens, "test", false).unwrap();
+    let config = lfd_service::ServerConfig {
+        auth: Some(Arc::new(auth)),
+        ..lfd_service::ServerConfig::ephemeral()
+    };
+    let h = lfd_service::spawn(config, store).await.unwrap();
+    let url = h.url();
+    // Set up a skill (admin) so that allowed calls reach the handlers.
+    let mut root = auth_client(&url, Some("atok")).await;
+    root.create_skill(pb::CreateSkillRequest {
+        skill_id: "auth-x".into(),
+        skill: Some(pb::Skill {
+            dimension: 2,
+            ..Default::default()
+        }),
+    })
+    .await
+    .unwrap();
+    let rank = |s: &str| {
+        ["read", "write", "admin"]
+            .iter()
+            .position(|x| *x == s)
+            .unwrap()
+    };
+    for (token, have) in [
+        (None, ""),
+        (Some("bogus"), ""),
+        (Some("rtok"), "read"),
+        (Some("wtok"), "write"),
+        (Some("atok"), "admin"),
+    ] {
+        let mut c = auth_client(&url, token).await;
+        let results = call_every_rpc(&mut c).await;
+        assert_eq!(results.len(), 10);
+        for (method, need, got) in results {
+            let expected_refusal = if have.is_empty() {
+                Some(tonic::Code::Unauthenticated)
+            } else if rank(have) < rank(need) {
+                Some(tonic::Code::PermissionDenied)
+            } else {
+                None
+            };
+            match expected_refusal {
+                Some(want) => assert_eq!(got, want, "{method} with token {token:?}"),
+                None => assert!(
+                    got != tonic::Code::Unauthenticated && got != tonic::Code::PermissionDenied,
+                    "{method} with token {token:?} must be allowed, got {got:?}"
+                ),
+            }
+        }
+    }
+    // Health and reflection stay open.
+    assert_eq!(health(&h).await, Some(SERVING));
+    drop(h);
+}
+
+// ---------------------------------------------------------------------------
+// Bench (ignored): Reproduce throughput, one replica vs two on one database.
+// `cargo test -p lfd-e2e --release fleet::bench -- --ignored --nocapture`
+// ---------------------------------------------------------------------------
+
+async fn reproduce_load(
+    clients: Vec<SkillServiceClient<Channel>>,
+    dur: Duration,
+) -> (usize, f64, f64, f64) {
+    let t0 = Instant::now();
+    let mut tasks = vec![];
+    for mut c in clients {
+        tasks.push(tokio::spawn(async move {
+            let mut lat = vec![];
+            while t0.elapsed() < dur {
+                let s = Instant::now();
+                c.reproduce(reproduce_req("skills/bench", 0)).await.unwrap();
+                lat.push(s.elapsed().as_secs_f64());
+            }
+            lat
+        }));
+    }
+    let mut lat = vec![];
+    for t in tasks {
+        lat.extend(t.await.unwrap());
+    }
+    let wall = t0.elapsed().as_secs_f64();
+    lat.sort_by(f64::total_cmp);
+    let q = |p: f64| lat[((lat.len() as f64 - 1.0) * p).round() as usize];
+    (lat.len(), lat.len() as f64 / wall, q(0.5), q(0.99))
+}
+
+#[tokio::test(flavor = "multi_thread")]
+#[ignore = "benchmark; run with --ignored --nocapture"]
+async fn bench_reproduce_one_vs_two_replicas() {
+    let Some(pg) = PgHarness::start() else { return };
+    let url = pg.url();
+    let (ra, rb) = tokio::join!(replica(&url), replica(&url));
+    let mut a = client(&ra).await;
+    train_skill(&mut a, "bench").await;
+    let n = 8;
+    let dur = Duration::from_secs(3);
+    // warm both caches
+    client(&rb)
+        .await
+        .reproduce(reproduce_req("skills/bench", 0))
+        .await
+        .unwrap();
+    let mut one = vec![];
+    for _ in 0..n {
+        one.push(client(&ra).await);
+    }
+    let r1 = reproduce_load(one, dur).await;
+    let mut two = vec![];
+    for i in 0..n {
+        two.push(if i % 2 == 0 {
+            client(&ra).await
+        } else {
+            client(&rb).await
+        });
+    }
+    let r2 = reproduce_load(two, dur).await;
+    println!(
+        "bench one replica : {} calls, {:.0}/s, p50 {:.2} ms, p99 {:.2} ms",
+        r1.0,
+        r1.1,
+        r1.2 * 1e3,
+        r1.3 * 1e3
+    );
+    println!(
+        "bench two replicas: {} calls, {:.0}/s, p50 {:.2} ms, p99 {:.2} ms",
+        r2.0,
+        r2.1,
+        r2.2 * 1e3,
+        r2.3 * 1e3
+    );
+    drop((ra, rb));
+}
