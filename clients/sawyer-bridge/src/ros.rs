@@ -395,16 +395,19 @@ where
     let outcome: Result<(), String> = loop {
         tick.tick().await;
         if !started {
-            let (active, done, state) = {
+            let (active, done, state, moved) = {
                 let l = latest.lock().expect("lock");
-                (l.active, l.result.is_some(), l.state.clone())
+                let moved = l.joints.as_ref().is_some_and(|(_, q)| {
+                    q.iter().zip(&current).any(|(a, b)| (a - b).abs() > 0.005)
+                });
+                (l.active, l.result.is_some(), l.state.clone(), moved)
             };
             if let Some(s) = &state
                 && let Some(f) = fault(s)
             {
                 break Err(f);
             }
-            if active || done {
+            if active || done || moved {
                 started = true;
                 start = Instant::now();
             } else if start.elapsed() > Duration::from_secs(5) {
