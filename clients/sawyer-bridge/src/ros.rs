@@ -338,6 +338,7 @@ where
 
     let goal_id = format!("sawyer_bridge-{}-{}", std::process::id(), now_time().secs);
     let end_t = traj.points.last().map(|p| p.time_from_start).unwrap_or(0.0);
+    let mut goal_msg = None;
     if let Some(g) = &goal_pub {
         if !wait_connected(|| g.has_connected_clients(), 5.0).await {
             return Err(format!(
@@ -382,6 +383,7 @@ where
         g.publish(&goal)
             .await
             .map_err(|e| format!("publish goal: {e}"))?;
+        goal_msg = Some(goal);
     }
 
     // Action mode: the clock starts when the server reports the goal active
@@ -389,6 +391,7 @@ where
     // would count that latency as a tracking error).
     let mut start = Instant::now();
     let mut started = mode == Mode::Stream;
+    let mut resent: u64 = 0;
     let mut tick = tokio::time::interval(Duration::from_millis(10));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let mut settle_since: Option<Instant> = None;
@@ -415,6 +418,14 @@ where
                     "the action server on {ACTION} did not accept the goal within 5 s"
                 ));
             } else {
+                if let (Some(g), Some(goal)) = (&goal_pub, &goal_msg)
+                    && start.elapsed() > Duration::from_millis(500 * (resent + 1))
+                {
+                    // A goal published while the server's subscription is still
+                    // connecting can be lost; the same goal id again is harmless.
+                    resent += 1;
+                    let _ = g.publish(goal).await;
+                }
                 continue;
             }
         }

@@ -512,8 +512,8 @@ pub fn reproduction_to_pb(o: &ReproduceOutcome) -> pb::ReproduceResponse {
                     link: String::new(),
                 })
                 .collect(),
-            arm_min_clearance: None,
-            worst_link: String::new(),
+            arm_min_clearance: o.arm.as_ref().map(|a| a.0),
+            worst_link: o.arm.as_ref().map(|a| a.1.clone()).unwrap_or_default(),
         }),
         timing: Some(pb::Timing {
             train_s: o.train_seconds,

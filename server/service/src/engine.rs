@@ -176,6 +176,8 @@ impl CancelToken {
 pub struct ReproduceOutcome {
     /// The planner's answer.
     pub reproduction: Reproduction,
+    /// Whole-arm check (when asked): smallest link-to-obstacle distance and the link.
+    pub arm: Option<(f64, String)>,
     /// Revision of the skill used.
     pub revision: u64,
     /// Training time of the model, seconds.
@@ -562,18 +564,21 @@ impl Engine {
         let mut params = req.params;
         split_flat_hulls(&mut params.obstacles, model.dim)?;
         validate_reproduce(&params, model.dim, &self.inner.limits)?;
+        let model_dim = model.dim;
         if req.whole_arm {
-            // HOOK(helper C): whole-arm check via crate::robot once available.
             if cached.robot.is_none() {
                 return Err(EngineError::FailedPrecondition(format!(
                     "skill {} has no robot binding; whole_arm checks need one (set `robot` at CreateSkill)",
                     head.id
                 )));
             }
-            return Err(EngineError::Unimplemented(
-                "whole-arm checks are not available in this build".into(),
-            ));
         }
+        // Whole-arm check (helper C, crate::robot): obstacles kept for after planning.
+        let arm_request = if req.whole_arm {
+            cached.robot.clone().map(|r| (r, params.obstacles.clone()))
+        } else {
+            None
+        };
         let permit = self
             .inner
             .plan_slots
@@ -598,8 +603,16 @@ impl Engine {
                 )));
             }
         };
+        let arm = match arm_request {
+            Some((robot, obstacles)) => Some(
+                crate::robot::whole_arm_check(&robot, model_dim, &reproduction.trajectory, &obstacles)
+                    .map_err(EngineError::FailedPrecondition)?,
+            ),
+            None => None,
+        };
         Ok(ReproduceOutcome {
             reproduction,
+            arm,
             revision: rev,
             train_seconds: cached.train_seconds,
             reproduce_seconds,
