@@ -15,6 +15,7 @@ pub mod grpc;
 pub mod names;
 pub mod robot;
 pub mod server;
+pub mod tls;
 
 pub use engine::{Engine, Limits};
 pub use error::EngineError;

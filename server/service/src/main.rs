@@ -48,6 +48,15 @@ struct Cli {
     /// Without either, authentication is off.
     #[arg(long, env = "LFD_AUTH_TOKENS_FILE")]
     auth_tokens: Option<std::path::PathBuf>,
+    /// Server certificate (PEM); with --tls-key, serves TLS.
+    #[arg(long, env = "LFD_TLS_CERT")]
+    tls_cert: Option<std::path::PathBuf>,
+    /// Server private key (PEM).
+    #[arg(long, env = "LFD_TLS_KEY")]
+    tls_key: Option<std::path::PathBuf>,
+    /// CA of client certificates (PEM); requires clients to present one (mTLS).
+    #[arg(long, env = "LFD_TLS_CLIENT_CA")]
+    tls_client_ca: Option<std::path::PathBuf>,
     #[command(subcommand)]
     command: Option<Command>,
 }
@@ -171,6 +180,17 @@ async fn main() -> ExitCode {
         limits,
         health_interval: Duration::from_secs_f64(cli.health_interval.max(0.05)),
         auth: None,
+        tls: match lfd_service::tls::TlsFiles::from_options(
+            cli.tls_cert.clone(),
+            cli.tls_key.clone(),
+            cli.tls_client_ca.clone(),
+        ) {
+            Ok(t) => t,
+            Err(e) => {
+                eprintln!("lfd-server: {e}");
+                return ExitCode::from(2);
+            }
+        },
     };
     let env_tokens = std::env::var("LFD_AUTH_TOKENS").ok();
     let config = match lfd_service::auth::AuthConfig::load(cli.auth_tokens.as_deref(), env_tokens.as_deref()) {

@@ -30,6 +30,8 @@ pub struct ServerConfig {
     pub health_interval: Duration,
     /// Bearer tokens with scopes; `None` = authentication off (see [`crate::auth`]).
     pub auth: Option<Arc<crate::auth::AuthConfig>>,
+    /// TLS (and mutual TLS) files; `None` = plaintext.
+    pub tls: Option<crate::tls::TlsFiles>,
 }
 
 impl Default for ServerConfig {
@@ -39,6 +41,7 @@ impl Default for ServerConfig {
             limits: Limits::default(),
             health_interval: Duration::from_secs(5),
             auth: None,
+            tls: None,
         }
     }
 }
@@ -72,6 +75,9 @@ pub enum ServeError {
     /// The transport failed.
     #[error("gRPC transport error: {0}")]
     Transport(#[from] tonic::transport::Error),
+    /// The TLS files could not be used.
+    #[error("{0}")]
+    Tls(String),
     /// Reflection setup failed.
     #[error("reflection setup failed: {0}")]
     Reflection(String),
@@ -252,7 +258,13 @@ pub async fn serve_listener(
     // TCP_NODELAY: without it, multi-segment responses (a Reproduce answer is
     // ~10 KB) wait ~40 ms for Nagle + delayed ACK on loopback.
     let incoming = tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true));
-    let builder = tonic::transport::Server::builder();
+    let mut builder = tonic::transport::Server::builder();
+    if let Some(tls) = &config.tls {
+        let tls = tls.load().map_err(|e| ServeError::Tls(e.to_string()))?;
+        builder = builder
+            .tls_config(tls)
+            .map_err(|e| ServeError::Tls(format!("TLS configuration rejected: {e}")))?;
+    }
     // ------------------------------------------------------------------
     // HOOK(helper G, fleet): TLS and authentication are applied here:
     //   let builder = builder.tls_config(tls)?;          // optional TLS
