@@ -47,7 +47,7 @@ use tokio_postgres::error::SqlState;
 use crate::{Page, SkillHead, SkillRecord, SkillStore, StoreError, new_etag, now_ms};
 
 /// Key of the advisory lock held while applying migrations (`"lfdmigr"` in ASCII).
-const MIGRATION_LOCK_KEY: i64 = 0x6c66_646d_6967_72;
+const MIGRATION_LOCK_KEY: i64 = 0x006c_6664_6d69_6772;
 
 /// Versioned migrations, applied in order, each once.
 const MIGRATIONS: &[(i32, &str)] = &[(
@@ -203,7 +203,7 @@ fn hex(s: &str) -> String {
 }
 
 fn unhex(s: &str) -> Option<String> {
-    if s.len() % 2 != 0 {
+    if !s.len().is_multiple_of(2) {
         return None;
     }
     let bytes: Option<Vec<u8>> = (0..s.len())
