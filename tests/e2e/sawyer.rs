@@ -283,7 +283,43 @@ async fn bridge_executes_a_skill_on_the_fake_sawyer() {
     tokio::time::timeout(Duration::from_secs(60), train_skill(&server))
         .await
         .expect("training the skill took over 60 s");
-    eprintln!("sawyer e2e: trained; dry run");
+    eprintln!("sawyer e2e: trained; whole-arm check");
+    {
+        let mut c = pb::skill_service_client::SkillServiceClient::connect(server.clone())
+            .await
+            .unwrap();
+        let r = c
+            .reproduce(pb::ReproduceRequest {
+                name: "skills/sweep".into(),
+                obstacles: vec![pb::Obstacle {
+                    id: "post".into(),
+                    shape: Some(pb::obstacle::Shape::Sphere(pb::Sphere {
+                        center: vec![0.0, 0.08],
+                        radius: 0.02,
+                    })),
+                }],
+                whole_arm: true,
+                ..Default::default()
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        let v = r.verification.unwrap();
+        let arm = v.arm_min_clearance.expect("whole-arm clearance reported");
+        assert!(
+            arm.is_finite() && v.worst_link.starts_with("right_"),
+            "{arm} {:?}",
+            v.worst_link
+        );
+        // The arm check covers the tool's own clearance region too: never larger than it by more
+        // than the hand's radius (3.5 cm) minus the tool radius.
+        assert!(
+            arm <= v.min_clearance + 0.035,
+            "arm {arm} vs tool {}",
+            v.min_clearance
+        );
+    }
+    eprintln!("sawyer e2e: dry run");
 
     let base = [
         "--server", &server, "--skill", "sweep", "--table", TABLE, "--json",
