@@ -377,15 +377,19 @@ impl Spawned {
     pub fn logs(&self) -> Vec<String> {
         self.logs.lock().unwrap().clone()
     }
-    /// Sends `signal` (e.g. `-TERM`, `-KILL`) and waits for the exit code (None = killed by a signal).
-    pub fn signal_and_wait(&mut self, signal: &str) -> Option<i32> {
-        let mut child = self.child.take().expect("running");
+    /// Sends `signal` (e.g. `-TERM`, `-KILL`) to the running server.
+    pub fn signal(&self, signal: &str) {
+        let child = self.child.as_ref().expect("running");
         let st = Command::new("kill")
             .arg(signal)
             .arg(child.id().to_string())
             .status()
             .unwrap();
-        assert!(st.success());
+        assert!(st.success(), "kill {signal} failed");
+    }
+    /// Waits (at most 20 s) for the exit code (None = killed by a signal).
+    pub fn wait(&mut self) -> Option<i32> {
+        let mut child = self.child.take().expect("running");
         let deadline = Instant::now() + Duration::from_secs(20);
         loop {
             if let Some(s) = child.try_wait().unwrap() {
@@ -393,10 +397,15 @@ impl Spawned {
             }
             if Instant::now() > deadline {
                 let _ = child.kill();
-                panic!("lfd-server did not exit after kill {signal}");
+                panic!("lfd-server did not exit within 20 s");
             }
             std::thread::sleep(Duration::from_millis(20));
         }
+    }
+    /// Sends `signal` and waits for the exit code (None = killed by a signal).
+    pub fn signal_and_wait(&mut self, signal: &str) -> Option<i32> {
+        self.signal(signal);
+        self.wait()
     }
 }
 
