@@ -241,7 +241,22 @@ pub async fn train(
     while let Some(m) = stream.message().await? {
         match m.event {
             Some(pb::train_skill_response::Event::Progress(_)) => progress += 1,
-            Some(pb::train_skill_response::Event::Skill(s)) => return Ok((progress, s)),
+            Some(pb::train_skill_response::Event::Skill(s)) => {
+                // The final skill is the last message: the stream must end
+                // right after it (a stream left open hangs plain clients such
+                // as grpcurl and blocks graceful shutdown).
+                let next = tokio::time::timeout(Duration::from_secs(10), stream.message())
+                    .await
+                    .map_err(|_| {
+                        tonic::Status::internal("training stream stayed open after the final skill")
+                    })??;
+                if next.is_some() {
+                    return Err(tonic::Status::internal(
+                        "a message followed the final skill",
+                    ));
+                }
+                return Ok((progress, s));
+            }
             None => {}
         }
     }

@@ -432,9 +432,10 @@ impl Engine {
         let name = names::parse(name, false)?;
         let head = self.store_ref().head(&name.id).await?;
         if let Some(e) = etag.as_deref().filter(|e| !e.is_empty())
-            && e != head.etag {
-                return Err(stale(&name.id, e, &head.etag));
-            }
+            && e != head.etag
+        {
+            return Err(stale(&name.id, e, &head.etag));
+        }
         Ok(Upload {
             engine: self.clone(),
             id: name.id,
@@ -475,9 +476,10 @@ impl Engine {
         let etag = etag.filter(|e| !e.is_empty());
         let record = self.store_ref().get(&name.id, None).await?;
         if let Some(e) = etag
-            && e != record.etag {
-                return Err(stale(&name.id, e, &record.etag));
-            }
+            && e != record.etag
+        {
+            return Err(stale(&name.id, e, &record.etag));
+        }
         if record.demonstrations.is_empty() {
             return Err(EngineError::FailedPrecondition(format!(
                 "skill {} has no demonstrations; upload some with UploadDemonstrations before training",
@@ -605,8 +607,13 @@ impl Engine {
         };
         let arm = match arm_request {
             Some((robot, obstacles)) => Some(
-                crate::robot::whole_arm_check(&robot, model_dim, &reproduction.trajectory, &obstacles)
-                    .map_err(EngineError::FailedPrecondition)?,
+                crate::robot::whole_arm_check(
+                    &robot,
+                    model_dim,
+                    &reproduction.trajectory,
+                    &obstacles,
+                )
+                .map_err(EngineError::FailedPrecondition)?,
             ),
             None => None,
         };
@@ -660,9 +667,10 @@ impl Engine {
         });
         let mut cache = self.inner.cache.lock().unwrap_or_else(|p| p.into_inner());
         if cache.len() >= self.inner.limits.model_cache_entries.max(1)
-            && let Some(k) = cache.keys().next().cloned() {
-                cache.remove(&k);
-            }
+            && let Some(k) = cache.keys().next().cloned()
+        {
+            cache.remove(&k);
+        }
         cache.insert(key, entry.clone());
         Ok(entry)
     }
@@ -684,9 +692,10 @@ impl Engine {
         }
         let head = self.store_ref().head(&name.id).await?;
         if let Some(e) = etag
-            && e != head.etag {
-                return Err(stale(&name.id, e, &head.etag));
-            }
+            && e != head.etag
+        {
+            return Err(stale(&name.id, e, &head.etag));
+        }
         if revision > head.revision {
             return Err(EngineError::NotFound(format!(
                 "revision {revision} of skill {} not found; the latest is {}",
@@ -712,9 +721,10 @@ impl Engine {
         let etag = etag.filter(|e| !e.is_empty());
         let mut next = self.store_ref().get(&name.id, None).await?;
         if let Some(e) = etag
-            && e != next.etag {
-                return Err(stale(&name.id, e, &next.etag));
-            }
+            && e != next.etag
+        {
+            return Err(stale(&name.id, e, &next.etag));
+        }
         if revision == 0 {
             if next.aliases.remove(alias).is_none() {
                 return Err(EngineError::NotFound(format!(
@@ -1006,17 +1016,19 @@ fn validate_obstacle(o: &Obstacle, dim: usize) -> Result<(), EngineError> {
 pub fn split_flat_hulls(obstacles: &mut [Obstacle], dim: usize) -> Result<(), EngineError> {
     for o in obstacles {
         if let Shape::ConvexHull { points } = &mut o.shape
-            && points.len() == 1 && points[0].len() != dim {
-                let flat = std::mem::take(&mut points[0]);
-                if flat.len() % dim != 0 {
-                    return Err(EngineError::InvalidArgument(format!(
-                        "obstacle {}: convex_hull.points has {} numbers, not a multiple of the dimension {dim}",
-                        o.id,
-                        flat.len()
-                    )));
-                }
-                *points = flat.chunks(dim).map(|c| c.to_vec()).collect();
+            && points.len() == 1
+            && points[0].len() != dim
+        {
+            let flat = std::mem::take(&mut points[0]);
+            if flat.len() % dim != 0 {
+                return Err(EngineError::InvalidArgument(format!(
+                    "obstacle {}: convex_hull.points has {} numbers, not a multiple of the dimension {dim}",
+                    o.id,
+                    flat.len()
+                )));
             }
+            *points = flat.chunks(dim).map(|c| c.to_vec()).collect();
+        }
     }
     Ok(())
 }
@@ -1162,9 +1174,10 @@ impl Upload {
         }
         let record = engine.store_ref().get(&id, None).await?;
         if let Some(e) = &etag
-            && *e != record.etag {
-                return Err(stale(&id, e, &record.etag));
-            }
+            && *e != record.etag
+        {
+            return Err(stale(&id, e, &record.etag));
+        }
         let limits = engine.inner.limits.clone();
         let kept: Vec<StoredDemonstration> = if replace {
             vec![]

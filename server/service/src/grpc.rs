@@ -201,15 +201,17 @@ impl SkillService for SkillServiceImpl {
         let r = request.into_inner();
         let config = convert::train_config_from_pb(r.config).map_err(status_of)?;
         let (tx, mut rx) = mpsc::channel::<Result<pb::TrainSkillResponse, Status>>(64);
-        // The client going away drops `rx`: cancel the training.
-        {
+        // The client going away drops `rx`: cancel the training. The watcher
+        // holds a sender, so it is aborted once the final message is queued;
+        // otherwise the response stream would never end.
+        let watcher = {
             let tx = tx.clone();
             let cancel = cancel.clone();
             tokio::spawn(async move {
                 tx.closed().await;
                 cancel.cancel();
-            });
-        }
+            })
+        };
         let engine = self.engine.clone();
         let mut tracker = convert::ProgressTracker::new(&config);
         let ptx = tx.clone();
@@ -232,6 +234,9 @@ impl SkillService for SkillServiceImpl {
                 )),
             });
             let _ = tx.send(last.map_err(status_of)).await;
+            // Drop every sender so the stream ends after the final skill.
+            watcher.abort();
+            drop(tx);
         });
         // Errors found before training starts become the call's status.
         let first = rx.recv().await;

@@ -193,12 +193,18 @@ async fn main() -> ExitCode {
         },
     };
     let env_tokens = std::env::var("LFD_AUTH_TOKENS").ok();
-    let config = match lfd_service::auth::AuthConfig::load(cli.auth_tokens.as_deref(), env_tokens.as_deref()) {
+    let config = match lfd_service::auth::AuthConfig::load(
+        cli.auth_tokens.as_deref(),
+        env_tokens.as_deref(),
+    ) {
         Ok(auth) => {
             if let Some(a) = &auth {
                 tracing::info!(tokens = a.len(), "bearer-token authentication on");
             }
-            ServerConfig { auth: auth.map(std::sync::Arc::new), ..config }
+            ServerConfig {
+                auth: auth.map(std::sync::Arc::new),
+                ..config
+            }
         }
         Err(e) => {
             tracing::error!("{e}");

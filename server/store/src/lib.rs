@@ -74,7 +74,9 @@ pub enum StoreError {
     #[error("skill {0} already exists")]
     AlreadyExists(String),
     /// The caller's etag is stale.
-    #[error("etag mismatch for skill {id}: expected {expected}, current is {current}; re-read the skill and retry")]
+    #[error(
+        "etag mismatch for skill {id}: expected {expected}, current is {current}; re-read the skill and retry"
+    )]
     Aborted {
         /// Skill id.
         id: String,
@@ -173,14 +175,27 @@ pub trait SkillStore: Send + Sync + 'static {
     /// Reads a revision (None = latest).
     async fn get(&self, id: &str, revision: Option<u64>) -> Result<SkillRecord, StoreError>;
     /// Lists the latest revisions in id order.
-    async fn list(&self, page_size: usize, page_token: Option<&str>) -> Result<Page<SkillRecord>, StoreError>;
+    async fn list(
+        &self,
+        page_size: usize,
+        page_token: Option<&str>,
+    ) -> Result<Page<SkillRecord>, StoreError>;
     /// Lists revisions of one skill, newest first.
-    async fn revisions(&self, id: &str, page_size: usize, page_token: Option<&str>) -> Result<Page<SkillRecord>, StoreError>;
+    async fn revisions(
+        &self,
+        id: &str,
+        page_size: usize,
+        page_token: Option<&str>,
+    ) -> Result<Page<SkillRecord>, StoreError>;
     /// Writes a new revision: `next` is the full new content (its revision,
     /// etag and update time are set by the store). Refused with `Aborted` if
     /// `expected_etag` is given and stale, or if the latest revision is no
     /// longer `next.revision` (someone wrote in between).
-    async fn put(&self, next: SkillRecord, expected_etag: Option<&str>) -> Result<SkillRecord, StoreError>;
+    async fn put(
+        &self,
+        next: SkillRecord,
+        expected_etag: Option<&str>,
+    ) -> Result<SkillRecord, StoreError>;
     /// Deletes a skill and all its revisions.
     async fn delete(&self, id: &str, expected_etag: Option<&str>) -> Result<(), StoreError>;
     /// Whether the backend is reachable now (health checks).
