@@ -953,62 +953,12 @@ fn check_size(what: &str, r: f64) -> Result<(), EngineError> {
     Ok(())
 }
 
+/// Obstacle checks live with the obstacle type (`lfd_plan::Obstacle::validate`:
+/// lengths, finiteness, positive sizes, non-degenerate hulls); the message names
+/// the obstacle and the field.
 fn validate_obstacle(o: &Obstacle, dim: usize) -> Result<(), EngineError> {
-    let w = |f: &str| format!("obstacle {}: {f}", o.id);
-    match &o.shape {
-        Shape::Sphere { center, radius } => {
-            check_point(&w("sphere.center"), center, dim)?;
-            check_size(&w("sphere.radius"), *radius)?;
-        }
-        Shape::Box {
-            center,
-            half_extents,
-            yaw,
-            orientation,
-        } => {
-            check_point(&w("box.center"), center, dim)?;
-            if half_extents.len() != dim {
-                return Err(EngineError::InvalidArgument(format!(
-                    "{}: has {} numbers, the skill is {dim}-D",
-                    w("box.half_extents"),
-                    half_extents.len()
-                )));
-            }
-            for h in half_extents {
-                check_size(&w("box.half_extents"), *h)?;
-            }
-            if !yaw.is_finite() {
-                return Err(EngineError::InvalidArgument(w("box.yaw must be finite")));
-            }
-            if let Some(q) = orientation {
-                let n = q.iter().map(|x| x * x).sum::<f64>().sqrt();
-                if !q.iter().all(|x| x.is_finite()) || n < 1e-9 {
-                    return Err(EngineError::InvalidArgument(w(
-                        "box.orientation must be a non-zero quaternion (x, y, z, w)",
-                    )));
-                }
-            }
-        }
-        Shape::Capsule { a, b, radius } => {
-            check_point(&w("capsule.a"), a, dim)?;
-            check_point(&w("capsule.b"), b, dim)?;
-            check_size(&w("capsule.radius"), *radius)?;
-        }
-        Shape::ConvexHull { points } => {
-            if points.len() < dim + 1 {
-                return Err(EngineError::InvalidArgument(format!(
-                    "{}: needs at least {} points, got {}",
-                    w("convex_hull.points"),
-                    dim + 1,
-                    points.len()
-                )));
-            }
-            for (i, p) in points.iter().enumerate() {
-                check_point(&w(&format!("convex_hull.points[{i}]")), p, dim)?;
-            }
-        }
-    }
-    Ok(())
+    o.validate(dim)
+        .map_err(|e| EngineError::InvalidArgument(e.to_string()))
 }
 
 /// Splits convex hulls given as one flat list of numbers (as they come off

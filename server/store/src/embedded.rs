@@ -61,26 +61,7 @@ fn decode<T: serde::de::DeserializeOwned>(what: &str, bytes: &[u8]) -> Result<T,
         .map_err(|e| StoreError::Internal(format!("corrupt {what} in the store: {e}")))
 }
 
-fn hex(s: &str) -> String {
-    s.bytes().map(|b| format!("{b:02x}")).collect()
-}
-
-fn unhex(s: &str) -> Option<String> {
-    if !s.len().is_multiple_of(2) {
-        return None;
-    }
-    let bytes: Option<Vec<u8>> = (0..s.len())
-        .step_by(2)
-        .map(|i| u8::from_str_radix(s.get(i..i + 2)?, 16).ok())
-        .collect();
-    String::from_utf8(bytes?).ok()
-}
-
-fn bad_token(token: &str) -> StoreError {
-    StoreError::InvalidArgument(format!(
-        "page_token {token:?} was not issued by this server; omit it to start from the first page"
-    ))
-}
+use crate::token::{bad_token, hex, unhex};
 
 impl EmbeddedStore {
     /// Opens (or creates) the store file at `path`. Refuses a file written

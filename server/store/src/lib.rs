@@ -207,3 +207,33 @@ pub trait SkillStore: Send + Sync + 'static {
         self.get(id, None).await.map(|r| SkillHead::of(&r))
     }
 }
+
+/// Page tokens shared by the backends: `s` + the hex of the last id listed, so
+/// both backends issue and accept the same opaque tokens.
+pub(crate) mod token {
+    use crate::StoreError;
+
+    /// Hex of the bytes of `s`.
+    pub(crate) fn hex(s: &str) -> String {
+        s.bytes().map(|b| format!("{b:02x}")).collect()
+    }
+
+    /// Inverse of [`hex`]; None when `s` is not hex of UTF-8.
+    pub(crate) fn unhex(s: &str) -> Option<String> {
+        if !s.len().is_multiple_of(2) {
+            return None;
+        }
+        let bytes: Option<Vec<u8>> = (0..s.len())
+            .step_by(2)
+            .map(|i| u8::from_str_radix(s.get(i..i + 2)?, 16).ok())
+            .collect();
+        String::from_utf8(bytes?).ok()
+    }
+
+    /// The error for a token this server did not issue.
+    pub(crate) fn bad_token(token: &str) -> StoreError {
+        StoreError::InvalidArgument(format!(
+            "page_token {token:?} was not issued by this server; omit it to start from the first page"
+        ))
+    }
+}
