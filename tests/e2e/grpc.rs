@@ -808,6 +808,46 @@ async fn binary_restart_persistence_sigterm_and_health_command() {
         .await
         .unwrap()
         .into_inner();
+    // A training in flight when SIGTERM arrives is finished, not cut off, and
+    // its stream ends after the final skill.
+    let s2 = create(&mut c, "inflight", 2).await;
+    upload(&mut c, &s2.name, &s2.etag, &sc.demos).await.unwrap();
+    let req = pb::TrainSkillRequest {
+        name: "inflight".into(),
+        etag: String::new(),
+        config: Some(pb::TrainingConfig {
+            components: Some(pb::training_config::Components::Selection(
+                pb::ModelSelection {
+                    criterion: 0,
+                    min_components: 1,
+                    max_components: 8,
+                },
+            )),
+            ..Default::default()
+        }),
+    };
+    let mut stream = c.train_skill(req).await.unwrap().into_inner();
+    srv.signal("-TERM");
+    let finished = tokio::time::timeout(Duration::from_secs(120), async {
+        let mut finished = None;
+        while let Some(m) = stream
+            .message()
+            .await
+            .expect("in-flight training must finish")
+        {
+            if let Some(pb::train_skill_response::Event::Skill(s)) = m.event {
+                finished = Some(s);
+            }
+        }
+        finished
+    })
+    .await
+    .expect("the training stream must end after SIGTERM");
+    assert_eq!(
+        finished.expect("final skill").state,
+        pb::SkillState::Trained as i32
+    );
+    drop(stream);
     drop(c);
     assert_eq!(
         srv.signal_and_wait("-TERM"),
