@@ -58,9 +58,11 @@ struct Latest {
 }
 
 fn now_time() -> Time {
-    let d = SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .unwrap_or_default();
+    wall_time(SystemTime::now())
+}
+
+fn wall_time(at: SystemTime) -> Time {
+    let d = at.duration_since(UNIX_EPOCH).unwrap_or_default();
     Time {
         secs: d.as_secs() as i32,
         nsecs: d.subsec_nanos() as i32,
@@ -390,6 +392,11 @@ where
     // (servers take a moment to accept a goal; tracking from the publish time
     // would count that latency as a tracking error).
     let mut start = Instant::now();
+    // Wall-clock time of `start`: a streamed command is stamped with the
+    // trajectory time it samples (start_wall + t), never with a second clock
+    // read, so a preemption between the two cannot make the stamps disagree
+    // with the positions (which a receiver would see as a velocity spike).
+    let mut start_wall = SystemTime::now();
     let mut started = mode == Mode::Stream;
     let mut resent: u64 = 0;
     let mut tick = tokio::time::interval(Duration::from_millis(10));
@@ -413,6 +420,7 @@ where
             if active || done || moved {
                 started = true;
                 start = Instant::now();
+                start_wall = SystemTime::now();
             } else if start.elapsed() > Duration::from_secs(5) {
                 break Err(format!(
                     "the action server on {ACTION} did not accept the goal within 5 s"
@@ -435,7 +443,7 @@ where
             let cmd = intera_core_msgs::JointCommand {
                 header: std_msgs::Header {
                     seq: 0,
-                    stamp: now_time(),
+                    stamp: wall_time(start_wall + Duration::from_secs_f64(t)),
                     frame_id: String::new(),
                 },
                 mode: 1, // POSITION_MODE
