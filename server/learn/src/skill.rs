@@ -192,23 +192,8 @@ pub fn train(
             criterion,
             min,
             max,
-        } => {
-            if *min == 0 || min > max {
-                return Err(LearnError::InvalidParameter {
-                    name: "components",
-                    problem: format!(
-                        "range {min}..={max} is empty or starts at 0; use 1 <= min <= max"
-                    ),
-                });
-            }
-            if *max > MAX_COMPONENTS {
-                return Err(LearnError::InvalidParameter {
-                    name: "max_components",
-                    problem: format!("{max} exceeds the limit of {MAX_COMPONENTS}; lower it"),
-                });
-            }
-            ((*min..=*max), Some(*criterion))
-        }
+            // The range was checked by `config.validate()` above.
+        } => ((*min..=*max), Some(*criterion)),
     };
     let mut table = Vec::new();
     let mut fits = Vec::new();
