@@ -286,18 +286,22 @@ pub async fn trained_skill(c: &mut Client, id: &str, sc: &Scenario) -> pb::Skill
     train(c, &s.name, sc.components).await.expect("train").1
 }
 
+/// The skill's latest revision (or the alias target for `skills/x@alias`).
+pub async fn latest(c: &mut Client, skill: &str) -> pb::Skill {
+    c.get_skill(pb::GetSkillRequest {
+        name: skill.into(),
+        revision: 0,
+    })
+    .await
+    .expect("get skill")
+    .into_inner()
+    .skill
+    .expect("GetSkill returned no skill")
+}
+
 /// The skill's current (revision, etag).
 pub async fn version(c: &mut Client, skill: &str) -> (u64, String) {
-    let s = c
-        .get_skill(pb::GetSkillRequest {
-            name: skill.into(),
-            revision: 0,
-        })
-        .await
-        .expect("get skill")
-        .into_inner()
-        .skill
-        .unwrap();
+    let s = latest(c, skill).await;
     (s.revision, s.etag)
 }
 

@@ -770,16 +770,7 @@ async fn two_replicas_share_skills_revisions_and_aliases() {
             let mut won = vec![];
             let mut aborted = 0;
             for attempt in 0..3 {
-                let cur = c
-                    .get_skill(pb::GetSkillRequest {
-                        name: "skills/contended".into(),
-                        revision: 0,
-                    })
-                    .await
-                    .unwrap()
-                    .into_inner()
-                    .skill
-                    .unwrap();
+                let cur = crate::common::latest(&mut c, "skills/contended").await;
                 let alias = format!("w{w}-{attempt}");
                 match c
                     .set_skill_alias(pb::SetSkillAliasRequest {
@@ -827,16 +818,7 @@ async fn two_replicas_share_skills_revisions_and_aliases() {
         won.len() + 1,
         "revisions == successful writes + 1"
     );
-    let head = b
-        .get_skill(pb::GetSkillRequest {
-            name: "skills/contended".into(),
-            revision: 0,
-        })
-        .await
-        .unwrap()
-        .into_inner()
-        .skill
-        .unwrap();
+    let head = crate::common::latest(&mut b, "skills/contended").await;
     let aliases: BTreeSet<&String> = head.aliases.keys().collect();
     let expected: BTreeSet<&String> = won.iter().map(|(a, _)| a).collect();
     assert_eq!(
@@ -870,17 +852,7 @@ async fn database_crash_mid_load_loses_nothing_and_replicas_recover() {
     );
 
     // The readers follow an alias; create it before the load starts.
-    let rev = a
-        .get_skill(pb::GetSkillRequest {
-            name: "skills/crash".into(),
-            revision: 0,
-        })
-        .await
-        .unwrap()
-        .into_inner()
-        .skill
-        .unwrap()
-        .revision;
+    let rev = crate::common::latest(&mut a, "skills/crash").await.revision;
     a.set_skill_alias(pb::SetSkillAliasRequest {
         name: "skills/crash".into(),
         alias: "v1".into(),
@@ -1002,16 +974,7 @@ async fn database_crash_mid_load_loses_nothing_and_replicas_recover() {
     // Nothing acknowledged is lost: every acknowledged revision exists and
     // every acknowledged alias is in the latest revision, through both replicas.
     let mut c = b.clone();
-    let head = c
-        .get_skill(pb::GetSkillRequest {
-            name: "skills/crash".into(),
-            revision: 0,
-        })
-        .await
-        .unwrap()
-        .into_inner()
-        .skill
-        .unwrap();
+    let head = crate::common::latest(&mut c, "skills/crash").await;
     for (alias, rev) in &acked {
         assert!(
             head.aliases.contains_key(alias),

@@ -65,16 +65,7 @@ async fn whole_flow_create_upload_train_reproduce_revisions() {
     );
 
     // GetSkill returns the same parameters.
-    let got = c
-        .get_skill(pb::GetSkillRequest {
-            name: "sweep".into(),
-            revision: 0,
-        })
-        .await
-        .unwrap()
-        .into_inner()
-        .skill
-        .unwrap();
+    let got = latest(&mut c, "sweep").await;
     assert_eq!(got.model, trained.model);
     assert_eq!(got.etag, trained.etag);
 
@@ -145,16 +136,7 @@ async fn whole_flow_create_upload_train_reproduce_revisions() {
         via_alias.trajectory, r.trajectory,
         "same revision, same answer"
     );
-    let old = c
-        .get_skill(pb::GetSkillRequest {
-            name: "sweep@production".into(),
-            revision: 0,
-        })
-        .await
-        .unwrap()
-        .into_inner()
-        .skill
-        .unwrap();
+    let old = latest(&mut c, "sweep@production").await;
     assert_eq!(old.revision, 3);
 
     let revs = c
@@ -927,16 +909,7 @@ async fn kill_9_during_upload_and_training_loses_nothing_committed() {
 
     let srv2 = Spawned::start(&store, &[]);
     let mut c = connect(&srv2.url()).await;
-    let d = c
-        .get_skill(pb::GetSkillRequest {
-            name: "done".into(),
-            revision: 0,
-        })
-        .await
-        .unwrap()
-        .into_inner()
-        .skill
-        .unwrap();
+    let d = latest(&mut c, "done").await;
     // Either the training finished and committed (one more revision) or nothing changed.
     if d.revision == done.revision {
         assert_eq!(d.etag, done.etag);
@@ -961,16 +934,7 @@ async fn kill_9_during_upload_and_training_loses_nothing_committed() {
         pending_v,
         "the unfinished upload must leave no trace"
     );
-    let p = c
-        .get_skill(pb::GetSkillRequest {
-            name: "pending".into(),
-            revision: 0,
-        })
-        .await
-        .unwrap()
-        .into_inner()
-        .skill
-        .unwrap();
+    let p = latest(&mut c, "pending").await;
     assert_eq!(p.demonstrations.len(), 1);
     c.reproduce(reproduce_request("done", &sc)).await.unwrap();
     let _ = pending;
