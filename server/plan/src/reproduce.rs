@@ -432,12 +432,23 @@ fn reference_path(
     (r, raw)
 }
 
-/// Plans with explicit [`Tuning`].
-pub fn reproduce_with(
+/// What both entry points ([`reproduce_with`], [`adjusted_gmm`]) start from:
+/// validated parameters, the compiled scene, the phase grid, start, goal and
+/// the unadjusted reference at those phases.
+struct Prepared<'a> {
+    dim: usize,
+    scene: Vec<SceneObstacle<'a>>,
+    phases: Vec<f64>,
+    start: V3,
+    goal: V3,
+    reference: Vec<V3>,
+}
+
+fn prepare<'a>(
     model: &TrainedModel,
-    params: &ReproduceParams,
+    params: &'a ReproduceParams,
     tuning: &Tuning,
-) -> Result<Reproduction, PlanError> {
+) -> Result<Prepared<'a>, PlanError> {
     validate_params(model, params)?;
     let dim = model.dim;
     let n = params.steps;
@@ -446,6 +457,30 @@ pub fn reproduce_with(
     let start = v3(params.start.as_deref().unwrap_or(&model.start));
     let goal = v3(params.goal.as_deref().unwrap_or(&model.goal));
     let (reference, _) = reference_path(&model.gmm, &phases, &start, &goal, tuning.end_blend);
+    Ok(Prepared {
+        dim,
+        scene,
+        phases,
+        start,
+        goal,
+        reference,
+    })
+}
+
+/// Plans with explicit [`Tuning`].
+pub fn reproduce_with(
+    model: &TrainedModel,
+    params: &ReproduceParams,
+    tuning: &Tuning,
+) -> Result<Reproduction, PlanError> {
+    let Prepared {
+        dim,
+        scene,
+        phases,
+        start,
+        goal,
+        reference,
+    } = prepare(model, params, tuning)?;
     let ctx = Ctx {
         scene: &scene,
         r: params.tool_radius,
@@ -532,14 +567,14 @@ pub fn adjusted_gmm(
     params: &ReproduceParams,
     tuning: &Tuning,
 ) -> Result<(Gmm, Vec<usize>), PlanError> {
-    validate_params(model, params)?;
-    let dim = model.dim;
-    let n = params.steps;
-    let scene = compile(&params.obstacles, dim)?;
-    let phases: Vec<f64> = (0..n).map(|j| j as f64 / (n - 1) as f64).collect();
-    let start = v3(params.start.as_deref().unwrap_or(&model.start));
-    let goal = v3(params.goal.as_deref().unwrap_or(&model.goal));
-    let (reference, _) = reference_path(&model.gmm, &phases, &start, &goal, tuning.end_blend);
+    let Prepared {
+        dim,
+        scene,
+        phases,
+        start,
+        goal,
+        reference,
+    } = prepare(model, params, tuning)?;
     let ctx = Ctx {
         scene: &scene,
         r: params.tool_radius,
