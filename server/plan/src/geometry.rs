@@ -366,3 +366,30 @@ pub(crate) fn point_segment_distance(p: &V3, a: &V3, b: &V3) -> f64 {
     };
     (a + ab * t - p).norm()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::DMatrix;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(24))]
+        /// Ellipse-to-obstacle distance by GJK on the ellipse's support map
+        /// agrees with Eberly's exact point distance (a capsule of zero length is a disc).
+        #[test]
+        fn gjk_ellipse_distance_matches_eberly(cx in -0.03f64..0.03, cy in -0.03f64..0.03, r in 0.001f64..0.01, phi in -3.2f64..3.2, a in 0.002f64..0.02, ratio in 0.05f64..1.0) {
+            let (c, s) = (phi.cos(), phi.sin());
+            let b = a * ratio;
+            let rm = nalgebra::Matrix2::new(c, -s, s, c);
+            let sig = rm * nalgebra::Matrix2::new(a * a / 4.0, 0.0, 0.0, b * b / 4.0) * rm.transpose();
+            let e = Ellipse::from_covariance(&[0.0, 0.0], &DMatrix::from_row_slice(2, 2, sig.as_slice()), 2.0);
+            let exact = e.signed_distance_to_point(&[cx, cy]) - r;
+            prop_assume!(exact > 1e-5); // EPA on overlap is approximate; compare separated pairs
+            let o = Obstacle { id: "c".into(), shape: Shape::Capsule { a: vec![cx, cy], b: vec![cx, cy], radius: r } };
+            let g = Geometry::new(&o, 2).unwrap();
+            let gjk = g.signed_ellipse(&o, &e);
+            prop_assert!((gjk - exact).abs() < 1e-7 + 1e-4 * exact, "gjk {gjk} eberly {exact}");
+        }
+    }
+}

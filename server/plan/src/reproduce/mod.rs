@@ -1,0 +1,129 @@
+//! Reproduction and verification.
+//!
+//! The pipeline of [`reproduce`], one idea per file:
+//!
+//! 1. **Request** ([`request`]): [`ReproduceParams`], [`Method`], the
+//!    planner constants [`Tuning`] and their validation.
+//! 2. **Scene preparation** ([`scene`]): obstacles compiled to exact
+//!    geometry, the phase grid, start and goal, the reference and the
+//!    component data, built once in `prepare` for every caller.
+//! 3. **Reference** ([`reference`]): the GMR mean x̂(s) (Eq. 5-7) at `steps`
+//!    evenly spaced phases s ∈ [0, 1] (t = s · duration). A new start or goal
+//!    is absorbed near the ends only:
+//!    x_ref(s) = x̂(s) + w₀(s)(start − x̂(0)) + w₁(s)(goal − x̂(1)),
+//!    w₀ falling from 1 to 0 and w₁ rising from 0 to 1 over
+//!    [`Tuning::end_blend`] of the phase (quintic smoothstep). This is the
+//!    "unadjusted reference" every deviation is measured against, and the
+//!    answer of [`Method::None`].
+//! 4. **Avoidance**, by [`Method`] (see there for the maths): the adaptive
+//!    method ([`adaptive`]) or a baseline ([`baselines`]: classic APF and
+//!    the paper's Eq. 27 taken literally).
+//! 5. **Verification** of the answer ([`verify`], [`Verification`]): the tool
+//!    (a disc or ball of `tool_radius`) is swept along every segment of the
+//!    piecewise linear path and its surface-to-surface clearance to every
+//!    obstacle is computed exactly (capsule of the segment vs obstacle with
+//!    parry's GJK/EPA, signed). Success requires clearance ≥ margin (1e-9
+//!    slack) and the goal reached. A colliding path is never reported as a
+//!    success.
+//!
+//! The answer types are in [`answer`].
+#![allow(clippy::needless_range_loop)] // index-heavy numerics read clearer with indices
+
+mod adaptive;
+mod answer;
+mod baselines;
+mod reference;
+mod request;
+mod scene;
+mod verify;
+
+#[cfg(test)]
+pub(crate) mod tests;
+
+pub use adaptive::follow_displacement;
+pub use answer::{ObstacleClearance, Reproduction, Verification, Waypoint};
+pub use baselines::{classic_attraction, classic_repulsion};
+pub use request::{MAX_STEPS, Method, ReproduceParams, Tuning, validate_params};
+pub use verify::verify_path;
+
+pub(crate) use scene::compile;
+
+use crate::PlanError;
+use crate::geometry::V3;
+use lfd_learn::{Gmm, TrainedModel};
+use scene::{Prepared, prepare};
+
+/// Plans a verified reproduction of `model` among `params.obstacles`
+/// with the default [`Tuning`].
+pub fn reproduce(
+    model: &TrainedModel,
+    params: &ReproduceParams,
+) -> Result<Reproduction, PlanError> {
+    reproduce_with(model, params, &Tuning::default())
+}
+
+/// Plans with explicit [`Tuning`].
+pub fn reproduce_with(
+    model: &TrainedModel,
+    params: &ReproduceParams,
+    tuning: &Tuning,
+) -> Result<Reproduction, PlanError> {
+    let p = prepare(model, params, tuning)?;
+    let (traj, adjusted, goal_error) = match params.method {
+        Method::None => (p.reference.clone(), vec![], 0.0),
+        Method::Adaptive => {
+            let (t, a, _) = adaptive::adaptive_best(&p);
+            (t, a, 0.0)
+        }
+        Method::ClassicApf => {
+            let (t, ge) = baselines::apf_follow(&p.ctx, &p.reference, &p.start, &p.goal);
+            (t, vec![], ge)
+        }
+        Method::PaperEq27 => baselines::paper_eq27(&p, &model.gmm),
+    };
+    let verification = verify::verify(
+        &p.ctx,
+        &traj,
+        &p.reference,
+        &p.start,
+        &p.goal,
+        goal_error,
+        adjusted,
+    );
+    let dim = p.ctx.dim;
+    let wp = |path: &[V3]| -> Vec<Waypoint> {
+        path.iter()
+            .zip(&p.phases)
+            .map(|(x, &s)| Waypoint {
+                t: s * model.duration,
+                position: x.as_slice()[..dim].to_vec(),
+            })
+            .collect()
+    };
+    Ok(Reproduction {
+        trajectory: wp(&traj),
+        reference: wp(&p.reference),
+        verification,
+    })
+}
+
+/// The component adjustment of [`Method::Adaptive`] alone (sec. 4.3): the
+/// model's GMM with the moved spatial means (Δμ_i = Σ_o a_{o,i} n_o) and the
+/// moved component indices. Every other component is bit-identical.
+pub fn adjusted_gmm(
+    model: &TrainedModel,
+    params: &ReproduceParams,
+    tuning: &Tuning,
+) -> Result<(Gmm, Vec<usize>), PlanError> {
+    let p: Prepared = prepare(model, params, tuning)?;
+    let (_, moved, dmu) = adaptive::adaptive_best(&p);
+    let mut g = model.gmm.clone();
+    for &i in &moved {
+        let mut m = g.components()[i].mean.clone();
+        for d in 0..p.ctx.dim {
+            m[d + 1] += dmu[i][d];
+        }
+        g = g.with_mean(i, m);
+    }
+    Ok((g, moved))
+}

@@ -1,0 +1,256 @@
+//! Tests of the whole pipeline on hand-made skills; `line_model` is the
+//! fixture other tests of the crate share.
+
+use super::*;
+use crate::{Obstacle, Shape};
+use lfd_learn::{Component, TrainingReport};
+use nalgebra::{DMatrix, DVector};
+use proptest::prelude::*;
+
+/// A hand-made 2-D skill: K components along the line (0,0) → (0.12, 0.10),
+/// long along the path and thin across it, as trained skills are.
+pub(crate) fn line_model(k: usize, dim: usize) -> TrainedModel {
+    let end = [0.12, 0.10, 0.03];
+    let mut comps = vec![];
+    let len: f64 = end[..dim].iter().map(|e| e * e).sum::<f64>().sqrt();
+    let u: Vec<f64> = end[..dim].iter().map(|e| e / len).collect();
+    for i in 0..k {
+        let s = (i as f64 + 0.5) / k as f64;
+        let mut mean = vec![s];
+        mean.extend(end[..dim].iter().map(|e| e * s));
+        let d = dim + 1;
+        let mut cov = DMatrix::<f64>::zeros(d, d);
+        let st = 0.5 / k as f64;
+        cov[(0, 0)] = st * st;
+        // position follows time: x = s·end (slope), plus across noise
+        for a in 0..dim {
+            cov[(0, a + 1)] = st * st * end[a];
+            cov[(a + 1, 0)] = st * st * end[a];
+            for b in 0..dim {
+                let along = st * st * end[a] * end[b];
+                let across = if a == b { 1e-6 } else { 0.0 } - 1e-6 * u[a] * u[b];
+                cov[(a + 1, b + 1)] = along + across + if a == b { 1e-8 } else { 0.0 };
+            }
+        }
+        comps.push(Component {
+            weight: 1.0 / k as f64,
+            mean: DVector::from_vec(mean),
+            covariance: cov,
+        });
+    }
+    let gmm = Gmm::new(comps).expect("valid model");
+    TrainedModel {
+        gmm,
+        dim,
+        duration: 4.0,
+        start: vec![0.0; dim],
+        goal: end[..dim].to_vec(),
+        report: TrainingReport {
+            components: k,
+            criterion: None,
+            table: vec![],
+            log_likelihood: 0.0,
+            mean_log_likelihood: 0.0,
+            iterations: 0,
+            converged: true,
+            seed: 0,
+            demonstration_ids: vec![],
+            samples: 0,
+            effective_samples: 0.0,
+        },
+    }
+}
+
+fn disc(id: &str, c: [f64; 2], r: f64) -> Obstacle {
+    Obstacle {
+        id: id.into(),
+        shape: Shape::Sphere {
+            center: c.to_vec(),
+            radius: r,
+        },
+    }
+}
+
+fn params(obstacles: Vec<Obstacle>, method: Method) -> ReproduceParams {
+    ReproduceParams {
+        obstacles,
+        method,
+        ..ReproduceParams::default()
+    }
+}
+
+#[test]
+fn plain_gmr_collides_and_says_so() {
+    let m = line_model(6, 2);
+    let r = reproduce(
+        &m,
+        &params(vec![disc("o1", [0.06, 0.05], 0.01)], Method::None),
+    )
+    .unwrap();
+    assert!(!r.verification.success);
+    assert!(r.verification.min_clearance < 0.0);
+    assert!(r.verification.reason.as_deref().unwrap().contains("o1"));
+    assert_eq!(r.verification.rms_deviation, 0.0);
+}
+
+#[test]
+fn adaptive_clears_a_disc_on_the_path_and_keeps_far_part() {
+    let m = line_model(6, 2);
+    let p = params(vec![disc("o1", [0.06, 0.05], 0.01)], Method::Adaptive);
+    let r = reproduce(&m, &p).unwrap();
+    let v = &r.verification;
+    assert!(v.success, "{:?}", v.reason);
+    assert!(v.min_clearance >= p.margin);
+    assert!(
+        !v.adjusted_components.is_empty() && v.adjusted_components.len() < 6,
+        "{:?}",
+        v.adjusted_components
+    );
+    // far from the obstacle the path is the reference, bit for bit
+    let far = r.trajectory.iter().zip(&r.reference).filter(|(_, b)| {
+        ((b.position[0] - 0.06).powi(2) + (b.position[1] - 0.05).powi(2)).sqrt() > 0.04
+    });
+    for (a, b) in far {
+        assert_eq!(a.position, b.position);
+    }
+}
+
+#[test]
+fn unaffected_components_are_bit_identical() {
+    let m = line_model(8, 2);
+    let p = params(vec![disc("o1", [0.03, 0.026], 0.006)], Method::Adaptive);
+    let (g, moved) = adjusted_gmm(&m, &p, &Tuning::default()).unwrap();
+    assert!(!moved.is_empty());
+    for i in 0..8 {
+        let (a, b) = (&g.components()[i], &m.gmm.components()[i]);
+        if moved.contains(&i) {
+            assert_ne!(a.mean, b.mean);
+        } else {
+            assert_eq!(a, b, "component {i} changed");
+        }
+        assert_eq!(a.covariance, b.covariance);
+        assert_eq!(a.weight.to_bits(), b.weight.to_bits());
+        assert_eq!(a.mean[0].to_bits(), b.mean[0].to_bits());
+    }
+}
+
+#[test]
+fn thin_capsule_across_the_path() {
+    let m = line_model(6, 2);
+    // a 3 mm thick bar lying across the path, off-centre
+    let cap = Obstacle {
+        id: "bar".into(),
+        shape: Shape::Capsule {
+            a: vec![0.045, 0.07],
+            b: vec![0.075, 0.035],
+            radius: 0.0015,
+        },
+    };
+    let r = reproduce(&m, &params(vec![cap], Method::Adaptive)).unwrap();
+    assert!(r.verification.success, "{:?}", r.verification.reason);
+    // and a box in 3-D with an orientation
+    let m3 = line_model(6, 3);
+    let q = nalgebra::UnitQuaternion::from_euler_angles(0.3, 0.2, 0.9);
+    let b = Obstacle {
+        id: "b".into(),
+        shape: Shape::Box {
+            center: vec![0.06, 0.05, 0.015],
+            half_extents: vec![0.006, 0.01, 0.004],
+            yaw: 0.0,
+            orientation: Some([q.i, q.j, q.k, q.w]),
+        },
+    };
+    let r = reproduce(&m3, &params(vec![b], Method::Adaptive)).unwrap();
+    assert!(r.verification.success, "{:?}", r.verification.reason);
+}
+
+#[test]
+fn convex_hulls_in_2d_and_3d() {
+    let m = line_model(6, 2);
+    let hull = Obstacle {
+        id: "h".into(),
+        shape: Shape::ConvexHull {
+            points: vec![
+                vec![0.05, 0.035],
+                vec![0.07, 0.045],
+                vec![0.06, 0.06],
+                vec![0.052, 0.05],
+            ],
+        },
+    };
+    let r = reproduce(&m, &params(vec![hull], Method::Adaptive)).unwrap();
+    assert!(r.verification.success, "{:?}", r.verification.reason);
+    let m3 = line_model(6, 3);
+    let tet = Obstacle {
+        id: "t".into(),
+        shape: Shape::ConvexHull {
+            points: vec![
+                vec![0.05, 0.04, 0.005],
+                vec![0.07, 0.045, 0.01],
+                vec![0.06, 0.06, 0.012],
+                vec![0.06, 0.05, 0.03],
+            ],
+        },
+    };
+    let cap = Obstacle {
+        id: "c".into(),
+        shape: Shape::Capsule {
+            a: vec![0.09, 0.06, 0.0],
+            b: vec![0.09, 0.09, 0.04],
+            radius: 0.003,
+        },
+    };
+    let r = reproduce(&m3, &params(vec![tet, cap], Method::Adaptive)).unwrap();
+    assert!(r.verification.success, "{:?}", r.verification.reason);
+    assert_eq!(r.verification.clearances.len(), 2);
+}
+
+#[test]
+fn goal_inside_an_obstacle_fails_with_that_reason() {
+    let m = line_model(6, 2);
+    let r = reproduce(
+        &m,
+        &params(vec![disc("dustpan", [0.12, 0.10], 0.002)], Method::Adaptive),
+    )
+    .unwrap();
+    assert!(!r.verification.success);
+    assert!(
+        r.verification
+            .reason
+            .as_deref()
+            .unwrap()
+            .contains("goal is inside obstacle dustpan")
+    );
+    assert_eq!(r.trajectory.last().unwrap().position, vec![0.12, 0.10]);
+}
+
+#[test]
+fn invalid_requests_name_the_parameter() {
+    let m = line_model(4, 2);
+    let mut p = params(vec![], Method::Adaptive);
+    p.steps = 1;
+    assert!(reproduce(&m, &p).unwrap_err().to_string().contains("steps"));
+    p.steps = 10;
+    p.goal = Some(vec![0.0, 0.0, 0.0]);
+    assert!(reproduce(&m, &p).unwrap_err().to_string().contains("goal"));
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(24))]
+    #[test]
+    fn start_and_goal_are_exact(sx in -0.01f64..0.01, sy in -0.01f64..0.01, gx in 0.10f64..0.14, gy in 0.08f64..0.12, steps in 2usize..300, mi in 0usize..4) {
+        let m = line_model(5, 2);
+        let method = [Method::Adaptive, Method::None, Method::ClassicApf, Method::PaperEq27][mi];
+        let mut p = params(vec![disc("o1", [0.06, 0.05], 0.008)], method);
+        p.start = Some(vec![sx, sy]);
+        p.goal = Some(vec![gx, gy]);
+        p.steps = steps;
+        let r = reproduce(&m, &p).unwrap();
+        prop_assert_eq!(r.trajectory.len(), steps);
+        prop_assert_eq!(r.reference.len(), steps);
+        prop_assert_eq!(&r.trajectory[0].position, &vec![sx, sy]);
+        prop_assert_eq!(&r.trajectory[steps - 1].position, &vec![gx, gy]);
+        prop_assert_eq!(r.trajectory[0].t, 0.0);
+        prop_assert_eq!(r.trajectory[steps - 1].t, m.duration);
+    }
+}
