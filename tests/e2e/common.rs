@@ -436,3 +436,43 @@ impl Drop for Spawned {
         }
     }
 }
+
+/// A test PKI made at test time: a CA, a server certificate for
+/// `localhost` and `127.0.0.1`, a client certificate (`robot-1`); PEM text.
+pub struct TestPki {
+    /// The CA certificate.
+    pub ca: String,
+    /// Server (certificate, private key).
+    pub server: (String, String),
+    /// Client (certificate, private key).
+    pub client: (String, String),
+}
+
+/// Makes a fresh [`TestPki`].
+pub fn test_pki() -> TestPki {
+    use rcgen::{
+        BasicConstraints, CertificateParams, CertifiedIssuer, DnType, ExtendedKeyUsagePurpose,
+        IsCa, KeyPair,
+    };
+    let mut ca_params = CertificateParams::new(Vec::<String>::new()).unwrap();
+    ca_params.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
+    ca_params
+        .distinguished_name
+        .push(DnType::CommonName, "lfd test CA");
+    let ca = CertifiedIssuer::self_signed(ca_params, KeyPair::generate().unwrap()).unwrap();
+    let leaf = |names: Vec<String>, eku: ExtendedKeyUsagePurpose| {
+        let key = KeyPair::generate().unwrap();
+        let mut p = CertificateParams::new(names).unwrap();
+        p.extended_key_usages = vec![eku];
+        let cert = p.signed_by(&key, &ca).unwrap();
+        (cert.pem(), key.serialize_pem())
+    };
+    TestPki {
+        server: leaf(
+            vec!["localhost".into(), "127.0.0.1".into()],
+            ExtendedKeyUsagePurpose::ServerAuth,
+        ),
+        client: leaf(vec!["robot-1".into()], ExtendedKeyUsagePurpose::ClientAuth),
+        ca: ca.pem(),
+    }
+}
