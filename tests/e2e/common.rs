@@ -364,10 +364,10 @@ impl Spawned {
         let l2 = logs.clone();
         std::thread::spawn(move || {
             for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-                if let Ok(v) = serde_json::from_str::<Value>(&line) {
-                    if let Some(a) = v["fields"]["addr"].as_str().and_then(|a| a.parse().ok()) {
-                        let _ = tx.send(a);
-                    }
+                if let Ok(v) = serde_json::from_str::<Value>(&line)
+                    && let Some(a) = v["fields"]["addr"].as_str().and_then(|a| a.parse().ok())
+                {
+                    let _ = tx.send(a);
                 }
                 l2.lock().unwrap().push(line);
             }

@@ -8,12 +8,12 @@ use tonic::transport::Channel;
 use super::*;
 use crate::common::upload_messages;
 
-type AuthClient = SkillServiceClient<
-    tonic::service::interceptor::InterceptedService<
-        Channel,
-        Box<dyn FnMut(tonic::Request<()>) -> Result<tonic::Request<()>, tonic::Status> + Send>,
-    >,
->;
+/// Adds the bearer token (if any) to every request.
+type AddToken =
+    Box<dyn FnMut(tonic::Request<()>) -> Result<tonic::Request<()>, tonic::Status> + Send>;
+
+type AuthClient =
+    SkillServiceClient<tonic::service::interceptor::InterceptedService<Channel, AddToken>>;
 
 async fn auth_client(url: &str, token: Option<&str>) -> AuthClient {
     let ch = tonic::transport::Endpoint::from_shared(url.to_string())
@@ -26,13 +26,12 @@ async fn auth_client(url: &str, token: Option<&str>) -> AuthClient {
             .parse::<tonic::metadata::MetadataValue<_>>()
             .unwrap()
     });
-    let f: Box<dyn FnMut(tonic::Request<()>) -> Result<tonic::Request<()>, tonic::Status> + Send> =
-        Box::new(move |mut r: tonic::Request<()>| {
-            if let Some(h) = &header {
-                r.metadata_mut().insert("authorization", h.clone());
-            }
-            Ok(r)
-        });
+    let f: AddToken = Box::new(move |mut r: tonic::Request<()>| {
+        if let Some(h) = &header {
+            r.metadata_mut().insert("authorization", h.clone());
+        }
+        Ok(r)
+    });
     SkillServiceClient::with_interceptor(ch, f)
 }
 
