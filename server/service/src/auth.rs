@@ -1,4 +1,4 @@
-//! Optional bearer-token authentication with scopes (issue 7).
+//! Optional bearer-token authentication with scopes.
 //!
 //! Tokens come from a file (`--auth-tokens FILE`) and/or the environment
 //! (`LFD_AUTH_TOKENS`). Each entry is one line (in the environment, lines or

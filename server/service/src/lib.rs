@@ -1,4 +1,4 @@
-//! The `lfd.v1` gRPC skill service (issue 4).
+//! The `lfd.v1` gRPC skill service.
 //!
 //! - [`engine`]: every operation on domain types over a [`lfd_store::SkillStore`]
 //!   (used by the gRPC handlers and by the CLI in-process).

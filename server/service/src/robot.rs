@@ -1,4 +1,4 @@
-//! Skills with a robot binding (issue 5): joint-space demonstrations mapped to
+//! Skills with a robot binding: joint-space demonstrations mapped to
 //! task space by forward kinematics, and the whole-arm clearance check.
 
 use lfd_kinematics::nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};

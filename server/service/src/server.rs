@@ -265,11 +265,7 @@ pub async fn serve_listener(
             .tls_config(tls)
             .map_err(|e| ServeError::Tls(format!("TLS configuration rejected: {e}")))?;
     }
-    // ------------------------------------------------------------------
-    // HOOK(helper G, fleet): TLS and authentication are applied here:
-    //   let builder = builder.tls_config(tls)?;          // optional TLS
-    //   let builder = builder.layer(auth_layer);        // optional tower layer
-    // ------------------------------------------------------------------
+    // Bearer-token authentication (a no-op layer when no tokens are configured).
     let mut builder = builder.layer(crate::auth::AuthLayer::new(config.auth.clone()));
     let router = builder
         .add_service(health)

@@ -1,4 +1,4 @@
-//! TLS for the gRPC server (issue 7), on rustls via tonic's `tls-ring`
+//! TLS for the gRPC server, on rustls via tonic's `tls-ring`
 //! feature: `--tls-cert` and `--tls-key` (PEM) turn TLS on; `--tls-client-ca`
 //! (PEM) also requires every client to present a certificate signed by that
 //! CA (mutual TLS, e.g. one certificate per robot).

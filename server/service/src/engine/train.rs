@@ -1,0 +1,111 @@
+//! Training: EM on the blocking pool, bounded by the training slots,
+//! cancellable between learner events, stored as a new revision.
+use std::panic::AssertUnwindSafe;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use lfd_learn::{Demonstration, TrainConfig, TrainEvent};
+
+use super::cancel::{CancelUnwind, panic_message};
+use super::validate::validate_train_config;
+use super::{CancelToken, Engine, TrainOutcome, TrainProgress, stale};
+use crate::EngineError;
+use crate::names;
+
+impl Engine {
+    /// Trains a skill on its demonstrations and stores the model as a new
+    /// revision. `progress` is called from a blocking thread. Cancelled (and
+    /// nothing stored) as soon as `cancel` says so.
+    pub async fn train_skill(
+        &self,
+        name: &str,
+        etag: Option<&str>,
+        config: TrainConfig,
+        progress: impl FnMut(TrainProgress) + Send + 'static,
+        cancel: CancelToken,
+    ) -> Result<TrainOutcome, EngineError> {
+        let name = names::parse(name, false)?;
+        let etag = etag.filter(|e| !e.is_empty());
+        let record = self.store_ref().get(&name.id, None).await?;
+        if let Some(e) = etag
+            && e != record.etag
+        {
+            return Err(stale(&name.id, e, &record.etag));
+        }
+        if record.demonstrations.is_empty() {
+            return Err(EngineError::FailedPrecondition(format!(
+                "skill {} has no demonstrations; upload some with UploadDemonstrations before training",
+                record.id
+            )));
+        }
+        validate_train_config(&config, &record)?;
+        // Wait for a training slot, watching the cancellation.
+        let permit = loop {
+            cancel.check()?;
+            tokio::select! {
+                p = self.inner.train_slots.clone().acquire_owned() => {
+                    break p.map_err(|e| EngineError::Internal(e.to_string()))?;
+                }
+                _ = tokio::time::sleep(Duration::from_millis(25)) => {}
+            }
+        };
+        let demos: Vec<Demonstration> = record
+            .demonstrations
+            .iter()
+            .map(|d| d.demo.clone())
+            .collect();
+        let token = cancel.clone();
+        let progress = Arc::new(Mutex::new(progress));
+        let progress2 = progress.clone();
+        let cfg = config.clone();
+        let started = Instant::now();
+        let result = tokio::task::spawn_blocking(move || {
+            let _permit = permit;
+            std::panic::catch_unwind(AssertUnwindSafe(|| {
+                let mut cb = |ev: TrainEvent| {
+                    if token.check().is_err() {
+                        std::panic::resume_unwind(Box::new(CancelUnwind));
+                    }
+                    if let Ok(mut p) = progress2.lock() {
+                        (p)(TrainProgress::Learn(ev));
+                    }
+                };
+                lfd_learn::train(&demos, &cfg, &mut cb)
+            }))
+        })
+        .await
+        .map_err(|e| EngineError::Internal(format!("training task failed: {e}")))?;
+        let train_seconds = started.elapsed().as_secs_f64();
+        let model = match result {
+            Ok(r) => r?,
+            Err(p) if p.is::<CancelUnwind>() => {
+                cancel.check()?;
+                return Err(EngineError::Cancelled("training was cancelled".into()));
+            }
+            Err(p) => {
+                return Err(EngineError::Internal(format!(
+                    "training failed unexpectedly: {}",
+                    panic_message(p.as_ref())
+                )));
+            }
+        };
+        cancel.check()?;
+        if let Ok(mut p) = progress.lock() {
+            (p)(TrainProgress::Storing);
+        }
+        let base = record.revision;
+        let mut next = record;
+        next.model = Some(model);
+        next.train_seconds = train_seconds;
+        let stored = self.store_ref().put(next, etag).await.map_err(|e| match e {
+            lfd_store::StoreError::Aborted { id, current, .. } => EngineError::Aborted(format!(
+                "skill {id} changed while it was being trained (trained revision {base}, now {current}); nothing was stored; train again"
+            )),
+            e => e.into(),
+        })?;
+        Ok(TrainOutcome {
+            record: stored,
+            train_seconds,
+        })
+    }
+}
