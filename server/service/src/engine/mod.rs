@@ -90,7 +90,6 @@ impl Engine {
         self.inner.store.as_ref()
     }
 
-
     /// The revision that `name` (with its alias) and `revision` (0 = latest)
     /// point at, with the skill's head.
     pub(crate) async fn resolve(

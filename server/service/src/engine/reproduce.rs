@@ -39,13 +39,11 @@ impl Engine {
         split_flat_hulls(&mut params.obstacles, model.dim)?;
         validate_reproduce(&params, model.dim, &self.inner.limits)?;
         let model_dim = model.dim;
-        if req.whole_arm {
-            if cached.robot.is_none() {
-                return Err(EngineError::FailedPrecondition(format!(
-                    "skill {} has no robot binding; whole_arm checks need one (set `robot` at CreateSkill)",
-                    head.id
-                )));
-            }
+        if req.whole_arm && cached.robot.is_none() {
+            return Err(EngineError::FailedPrecondition(format!(
+                "skill {} has no robot binding; whole_arm checks need one (set `robot` at CreateSkill)",
+                head.id
+            )));
         }
         // Whole-arm check (crate::robot): the obstacles are kept for after planning.
         let arm_request = if req.whole_arm {

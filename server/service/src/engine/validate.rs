@@ -36,7 +36,10 @@ pub(super) fn validate_robot(r: &RobotBinding, dimension: usize) -> Result<(), E
 }
 
 /// Checks training options against their ranges and the data.
-pub(super) fn validate_train_config(c: &TrainConfig, record: &SkillRecord) -> Result<(), EngineError> {
+pub(super) fn validate_train_config(
+    c: &TrainConfig,
+    record: &SkillRecord,
+) -> Result<(), EngineError> {
     let bad = |m: String| Err(EngineError::InvalidArgument(m));
     let (kmin, kmax) = match &c.components {
         ComponentChoice::Fixed(k) => (*k, *k),
@@ -149,7 +152,11 @@ pub fn split_flat_hulls(obstacles: &mut [Obstacle], dim: usize) -> Result<(), En
 }
 
 /// Checks Reproduce parameters for a `dim`-D skill.
-pub(super) fn validate_reproduce(p: &ReproduceParams, dim: usize, limits: &Limits) -> Result<(), EngineError> {
+pub(super) fn validate_reproduce(
+    p: &ReproduceParams,
+    dim: usize,
+    limits: &Limits,
+) -> Result<(), EngineError> {
     if p.steps < 2 || p.steps > limits.max_steps {
         return Err(EngineError::InvalidArgument(format!(
             "steps must be 2..={}, got {}",
