@@ -96,9 +96,9 @@ fn num(x: f64) -> Value {
 }
 
 /// The CONTRACTS §4 "Reproduction result" document. Built in one place,
-/// `lfd_plan::scenario::reproduction_json`, for every path of the CLI.
+/// `lfd_scenario::reproduction_json`, for every path of the CLI.
 pub fn reproduction_json(r: &Reproduction, train_s: f64, reproduce_s: f64) -> Value {
-    lfd_plan::scenario::reproduction_json(r, train_s, reproduce_s)
+    lfd_scenario::reproduction_json(r, train_s, reproduce_s)
 }
 
 fn state_name(s: i32) -> &'static str {

@@ -1,15 +1,14 @@
-//! Scenario files (CONTRACTS §1) on the client side: loading (strict parsing
-//! is `lfd_plan::scenario`'s), the `scenario run` pipeline over the RPCs, and
-//! `eval`.
+//! Scenario files on the client side: loading (strict parsing is
+//! `lfd_scenario`'s), the `scenario run` pipeline over the RPCs, and `eval`.
 use crate::MethodArg;
 use crate::convert::{obstacle_to_pb, response_to_domain};
 use crate::demo_csv::{DemoFile, Space};
 use crate::rpc::{self, Client, KChoice};
 use crate::ui::Ui;
 use anyhow::{Context, Result};
-pub use lfd_plan::scenario::{Scenario, TrainSpec};
 use lfd_plan::{Obstacle, Reproduction};
 use lfd_proto::v1 as pb;
+pub use lfd_scenario::{Scenario, TrainSpec};
 use std::path::Path;
 
 /// Loads and strictly validates a scenario file; errors name the file and key.
@@ -24,7 +23,7 @@ pub fn load_obstacles(path: &Path) -> Result<Vec<Obstacle>> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("{}: cannot read", path.display()))?;
     let dim = infer_dimension(&text);
-    Ok(lfd_plan::scenario::parse_obstacles(
+    Ok(lfd_scenario::parse_obstacles(
         &path.display().to_string(),
         &text,
         dim,
@@ -169,7 +168,7 @@ pub async fn run_via_rpc(
 }
 
 /// `eval DIR`: every `*.json` scenario in `dir`, in name order, through
-/// `lfd_plan::scenario::evaluate`. Returns (JSON, markdown).
+/// `lfd_scenario::eval::evaluate`. Returns (JSON, markdown).
 pub fn eval_dir(dir: &Path) -> Result<(serde_json::Value, String)> {
     let mut files: Vec<_> = std::fs::read_dir(dir)
         .with_context(|| format!("{}: cannot read the directory", dir.display()))?
@@ -183,7 +182,7 @@ pub fn eval_dir(dir: &Path) -> Result<(serde_json::Value, String)> {
         dir.display()
     );
     let scenarios = files.iter().map(|f| load(f)).collect::<Result<Vec<_>>>()?;
-    let table = lfd_plan::eval::evaluate(&scenarios);
+    let table = lfd_scenario::eval::evaluate(&scenarios);
     let json = serde_json::to_value(&table)?;
     Ok((json, table.to_markdown()))
 }

@@ -5,6 +5,7 @@
 #![warn(missing_docs)]
 
 mod msgs;
+mod obstacles;
 mod plan;
 mod ros;
 
@@ -116,84 +117,6 @@ fn vec3(v: &Value, key: &str, ctx: &str) -> anyhow::Result<Vec<f64>> {
         .collect()
 }
 
-/// Parses scenario-style obstacles (CONTRACTS §1) into the proto form.
-pub fn parse_obstacles(text: &str, file: &str) -> anyhow::Result<Vec<pb::Obstacle>> {
-    let v: Value = serde_json::from_str(text).with_context(|| format!("{file}: not JSON"))?;
-    let list = match &v {
-        Value::Array(a) => a.clone(),
-        Value::Object(o) => match o.get("obstacles") {
-            Some(Value::Array(a)) => a.clone(),
-            _ => bail!(
-                "{file}: expected an array of obstacles or an object with an \"obstacles\" array"
-            ),
-        },
-        _ => bail!("{file}: expected an array of obstacles"),
-    };
-    let mut out = Vec::new();
-    for (i, o) in list.iter().enumerate() {
-        let id = o
-            .get("id")
-            .and_then(Value::as_str)
-            .map(str::to_string)
-            .unwrap_or_else(|| format!("o{i}"));
-        let ctx = format!("{file}: obstacle {id}");
-        let shape = if let Some(s) = o.get("sphere") {
-            pb::obstacle::Shape::Sphere(pb::Sphere {
-                center: vec3(s, "center", &ctx)?,
-                radius: s
-                    .get("radius")
-                    .and_then(Value::as_f64)
-                    .ok_or_else(|| anyhow!("{ctx}: sphere needs radius"))?,
-            })
-        } else if let Some(b) = o.get("box") {
-            pb::obstacle::Shape::Box(pb::Box {
-                center: vec3(b, "center", &ctx)?,
-                half_extents: vec3(b, "half_extents", &ctx)?,
-                yaw: b.get("yaw").and_then(Value::as_f64).unwrap_or(0.0),
-                orientation: if b.get("orientation").is_some() {
-                    vec3(b, "orientation", &ctx)?
-                } else {
-                    vec![]
-                },
-            })
-        } else if let Some(c) = o.get("capsule") {
-            pb::obstacle::Shape::Capsule(pb::Capsule {
-                a: vec3(c, "a", &ctx)?,
-                b: vec3(c, "b", &ctx)?,
-                radius: c
-                    .get("radius")
-                    .and_then(Value::as_f64)
-                    .ok_or_else(|| anyhow!("{ctx}: capsule needs radius"))?,
-            })
-        } else if let Some(h) = o.get("convex_hull") {
-            let pts = h
-                .get("points")
-                .and_then(Value::as_array)
-                .ok_or_else(|| anyhow!("{ctx}: convex_hull needs points"))?;
-            let mut flat = Vec::new();
-            for p in pts {
-                for x in p
-                    .as_array()
-                    .ok_or_else(|| anyhow!("{ctx}: points are arrays"))?
-                {
-                    flat.push(
-                        x.as_f64()
-                            .ok_or_else(|| anyhow!("{ctx}: points hold numbers"))?,
-                    );
-                }
-            }
-            pb::obstacle::Shape::ConvexHull(pb::ConvexHull { points: flat })
-        } else {
-            bail!("{ctx}: needs one of sphere, box, capsule, convex_hull");
-        };
-        out.push(pb::Obstacle {
-            id,
-            shape: Some(shape),
-        });
-    }
-    Ok(out)
-}
-
 /// What the service returned, ready for planning.
 struct Reproduction {
     times: Vec<f64>,
@@ -258,14 +181,6 @@ async fn reproduce(args: &Args) -> anyhow::Result<Reproduction> {
     } else {
         format!("skills/{skill}")
     };
-    let obstacles = match &args.obstacles {
-        Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("cannot read {}", p.display()))?;
-            parse_obstacles(&text, &p.display().to_string())?
-        }
-        None => vec![],
-    };
     let mut client = pb::skill_service_client::SkillServiceClient::connect(args.server.clone())
         .await
         .with_context(|| format!("cannot connect to the skill service at {}", args.server))?;
@@ -280,6 +195,10 @@ async fn reproduce(args: &Args) -> anyhow::Result<Reproduction> {
         .skill
         .ok_or_else(|| anyhow!("GetSkill {name}: empty answer"))?;
     let dim = skill.dimension as usize;
+    let obstacles = match &args.obstacles {
+        Some(p) => obstacles::load(p, dim)?,
+        None => vec![],
+    };
     for (what, v) in [("--start", &args.start), ("--goal", &args.goal)] {
         if !v.is_empty() && v.len() != dim {
             bail!("{what} has {} numbers but skill {name} is {dim}-D", v.len());

@@ -1,10 +1,10 @@
 //! Criterion bench: `reproduce` with 3 obstacles and 200 steps (paper-sweep).
 use criterion::{Criterion, criterion_group, criterion_main};
 use lfd_plan::Method;
-use lfd_plan::scenario::Scenario;
+use lfd_scenario::Scenario;
 
 fn bench(c: &mut Criterion) {
-    let text = include_str!("../tests/data/paper-sweep.json");
+    let text = include_str!("../../scenario/tests/data/paper-sweep.json");
     let s = Scenario::parse("paper-sweep.json", text).expect("scenario");
     let model = lfd_learn::train(
         &s.demonstrations().expect("demos"),

@@ -1,7 +1,7 @@
 //! Prints the reproduction JSON of one scenario with every method (debugging aid):
 //! `cargo run -p lfd-plan --example dump -- FILE.json`.
 use lfd_plan::Method;
-use lfd_plan::scenario::{Scenario, reproduction_json};
+use lfd_scenario::{Scenario, reproduction_json};
 
 fn main() {
     let path = std::env::args().nth(1).expect("usage: dump FILE.json");

@@ -1,8 +1,8 @@
 //! Robustness check on random scenes: trains one scenario's skill, then drops
 //! random discs, boxes and capsules onto the reference path and counts the
 //! verified successes: `cargo run --release -p lfd-plan --example stress -- FILE.json [N]`.
-use lfd_plan::scenario::Scenario;
 use lfd_plan::{Method, Obstacle, Shape};
+use lfd_scenario::Scenario;
 
 struct Lcg(u64);
 impl Lcg {

@@ -7,14 +7,14 @@
 //! 2-D and 3-D share one source. Pure: no I/O, no async runtime.
 #![warn(missing_docs)]
 
+pub mod collider;
 pub mod ellipse;
 pub mod error;
-pub mod eval;
 pub(crate) mod geometry;
 pub mod obstacle;
 pub mod reproduce;
-pub mod scenario;
 
+pub use collider::Collider;
 pub use error::PlanError;
 pub use obstacle::{Obstacle, Shape};
 pub use reproduce::{

@@ -1,10 +1,8 @@
 //! Side-by-side evaluation of the avoidance methods on scenarios: each
 //! scenario's skill is trained once and reproduced with every method.
 
-use crate::Method;
-use crate::reproduce::Reproduction;
-use crate::reproduce::{Tuning, reproduce_with};
-use crate::scenario::{Scenario, ScenarioError};
+use crate::{Scenario, ScenarioError};
+use lfd_plan::{Collider, Method, Reproduction, Tuning, reproduce_with};
 use serde::{Deserialize, Serialize};
 
 /// Methods compared, in table order.
@@ -90,17 +88,20 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn far_counts(s: &Scenario, r: &Reproduction) -> (usize, usize) {
-    let dim = s.dimension;
-    let Ok(scene) = crate::reproduce::compile(&s.obstacles, dim) else {
+    let Ok(scene) = s
+        .obstacles
+        .iter()
+        .map(|o| Collider::new(o, s.dimension))
+        .collect::<Result<Vec<_>, _>>()
+    else {
         return (0, 0);
     };
     let mut far = 0;
     let mut kept = 0;
     for (a, b) in r.trajectory.iter().zip(&r.reference) {
-        let p = crate::geometry::V3::from_fn(|i, _| b.position.get(i).copied().unwrap_or(0.0));
         if scene
             .iter()
-            .all(|o| o.geom.signed_point(&p).0 > FAR_DISTANCE)
+            .all(|o| o.point_distance(&b.position) > FAR_DISTANCE)
         {
             far += 1;
             let d: f64 = a

@@ -1,6 +1,6 @@
 //! Evaluates every method on a directory of scenario files and prints the
-//! Markdown table: `cargo run --release -p lfd-plan --example eval -- DIR`.
-use lfd_plan::scenario::Scenario;
+//! Markdown table: `cargo run --release -p lfd-scenario --example eval -- DIR`.
+use lfd_scenario::Scenario;
 
 fn main() {
     let dir = std::env::args()
@@ -48,6 +48,6 @@ fn main() {
         }
     }
     let tuning: lfd_plan::reproduce::Tuning = serde_json::from_value(tuning).expect("tuning");
-    let table = lfd_plan::eval::evaluate_with(&scenarios, &tuning);
+    let table = lfd_scenario::eval::evaluate_with(&scenarios, &tuning);
     print!("{}", table.to_markdown());
 }

@@ -1,6 +1,6 @@
 //! End-to-end checks on a few scenario files copied from the shared examples.
 use lfd_plan::Method;
-use lfd_plan::scenario::{Scenario, reproduction_json, run_scenario};
+use lfd_scenario::{Scenario, reproduction_json, run_scenario};
 
 fn load(name: &str) -> Scenario {
     let path = format!("{}/tests/data/{name}", env!("CARGO_MANIFEST_DIR"));
@@ -24,7 +24,7 @@ fn scenarios_succeed_with_the_margin_kept() {
         assert_eq!(j["trajectory"].as_array().unwrap().len(), s.steps);
         assert!(j["timing"]["train_s"].is_f64());
         // no avoidance collides on these scenes, and says why
-        let (r, _) = lfd_plan::scenario::reproduce_timed(&out.model, &s, Method::None).unwrap();
+        let (r, _) = lfd_scenario::reproduce_timed(&out.model, &s, Method::None).unwrap();
         assert!(!r.verification.success && r.verification.reason.is_some());
     }
 }

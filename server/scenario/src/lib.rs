@@ -1,0 +1,23 @@
+//! Scenario files for the skill service: the strict format (demonstrations,
+//! training choice, start, goal, tool, margin, steps, obstacles), running a
+//! scenario in-process, its reproduction-result JSON, and the side-by-side
+//! evaluation of the avoidance methods (Ogenyi, Zhou, Ju, Liu, "Adaptive
+//! Collision-Free Reaching Skill Learning from Demonstration").
+//!
+//! Used by the CLI, the Sawyer bridge and the tests, so that every client
+//! reads the same files the same way. Pure: no I/O, no async runtime.
+#![warn(missing_docs)]
+
+mod error;
+pub mod eval;
+mod format;
+pub(crate) mod json;
+mod obstacles;
+mod run;
+
+pub use error::ScenarioError;
+pub use format::{Scenario, TrainSpec};
+pub use obstacles::parse_obstacles;
+pub use run::{
+    NO_OBSTACLE_CLEARANCE, ScenarioOutcome, reproduce_timed, reproduction_json, run_scenario,
+};

@@ -1,0 +1,140 @@
+//! Obstacle lists in the scenario format: `sphere`, `box`, `capsule` and
+//! `convex_hull`, each with an optional `id`.
+use crate::ScenarioError;
+use crate::json::{P, kind};
+use lfd_plan::{Obstacle, Shape};
+use serde_json::Value;
+
+/// Parses an obstacles document `{"obstacles": [...]}` (the CLI's
+/// `--obstacles FILE.json`) strictly, for a skill of dimension `dim`.
+pub fn parse_obstacles(
+    file_name: &str,
+    text: &str,
+    dim: usize,
+) -> Result<Vec<Obstacle>, ScenarioError> {
+    let p = P { file: file_name };
+    let root: Value =
+        serde_json::from_str(text).map_err(|e| p.err("", format!("not valid JSON: {e}")))?;
+    let m = p.obj("", &root, &["obstacles"], &["obstacles"])?;
+    parse_obstacles_value(&p, "obstacles", &m["obstacles"], dim)
+}
+
+pub(crate) fn parse_obstacles_value(
+    p: &P,
+    key: &str,
+    v: &Value,
+    dim: usize,
+) -> Result<Vec<Obstacle>, ScenarioError> {
+    let arr = p.arr(key, v)?;
+    let mut out = Vec::with_capacity(arr.len());
+    let mut ids = std::collections::HashSet::new();
+    for (i, o) in arr.iter().enumerate() {
+        let ok = format!("{key}[{i}]");
+        let om = p.obj(
+            &ok,
+            o,
+            &["id", "sphere", "box", "capsule", "convex_hull"],
+            &[],
+        )?;
+        let id = match om.get("id") {
+            Some(Value::String(s)) => s.clone(),
+            Some(v) => {
+                return Err(p.err(
+                    &format!("{ok}.id"),
+                    format!("expected a string, got {}", kind(v)),
+                ));
+            }
+            None => format!("obstacle-{i}"),
+        };
+        if !ids.insert(id.clone()) {
+            return Err(p.err(&format!("{ok}.id"), format!("duplicate obstacle id {id:?}")));
+        }
+        let kinds: Vec<&String> = om.keys().filter(|k| k.as_str() != "id").collect();
+        if kinds.len() != 1 {
+            return Err(p.err(
+                &ok,
+                format!(
+                    "expected exactly one shape key (sphere, box, capsule or convex_hull), got {}",
+                    kinds.len()
+                ),
+            ));
+        }
+        let k = kinds[0].as_str();
+        let sk = format!("{ok}.{k}");
+        let sv = &om[k];
+        let shape = match k {
+            "sphere" => {
+                let s = p.obj(&sk, sv, &["center", "radius"], &["center", "radius"])?;
+                Shape::Sphere {
+                    center: p.vec(&format!("{sk}.center"), &s["center"], dim)?,
+                    radius: p.positive(&format!("{sk}.radius"), &s["radius"])?,
+                }
+            }
+            "box" => {
+                let allowed: &[&str] = if dim == 2 {
+                    &["center", "half_extents", "yaw"]
+                } else {
+                    &["center", "half_extents", "orientation"]
+                };
+                let s = p.obj(&sk, sv, allowed, &["center", "half_extents"])?;
+                let he = p.vec(&format!("{sk}.half_extents"), &s["half_extents"], dim)?;
+                for (j, h) in he.iter().enumerate() {
+                    if *h <= 0.0 {
+                        return Err(p.err(
+                            &format!("{sk}.half_extents[{j}]"),
+                            format!("must be > 0, got {h}"),
+                        ));
+                    }
+                }
+                let yaw = s
+                    .get("yaw")
+                    .map(|v| p.num(&format!("{sk}.yaw"), v))
+                    .transpose()?
+                    .unwrap_or(0.0);
+                let orientation = match s.get("orientation") {
+                    Some(v) => {
+                        let q = p.vec(&format!("{sk}.orientation"), v, 4)?;
+                        if q.iter().map(|x| x * x).sum::<f64>() < 1e-18 {
+                            return Err(p.err(
+                                &format!("{sk}.orientation"),
+                                "the quaternion [x, y, z, w] must not be zero",
+                            ));
+                        }
+                        Some([q[0], q[1], q[2], q[3]])
+                    }
+                    None => None,
+                };
+                Shape::Box {
+                    center: p.vec(&format!("{sk}.center"), &s["center"], dim)?,
+                    half_extents: he,
+                    yaw,
+                    orientation,
+                }
+            }
+            "capsule" => {
+                let s = p.obj(&sk, sv, &["a", "b", "radius"], &["a", "b", "radius"])?;
+                Shape::Capsule {
+                    a: p.vec(&format!("{sk}.a"), &s["a"], dim)?,
+                    b: p.vec(&format!("{sk}.b"), &s["b"], dim)?,
+                    radius: p.positive(&format!("{sk}.radius"), &s["radius"])?,
+                }
+            }
+            _ => {
+                let s = p.obj(&sk, sv, &["points"], &["points"])?;
+                let pts = p.arr(&format!("{sk}.points"), &s["points"])?;
+                let points = pts
+                    .iter()
+                    .enumerate()
+                    .map(|(j, q)| p.vec(&format!("{sk}.points[{j}]"), q, dim))
+                    .collect::<Result<Vec<_>, _>>()?;
+                Shape::ConvexHull { points }
+            }
+        };
+        let obstacle = Obstacle { id, shape };
+        obstacle
+            .validate(dim)
+            .map_err(|e| p.err(&sk, e.to_string()))?;
+        out.push(obstacle);
+    }
+    Ok(out)
+}
