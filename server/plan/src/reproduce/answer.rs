@@ -27,7 +27,7 @@ pub struct Verification {
     /// Collision-free with margin and at the goal.
     pub success: bool,
     /// Minimum clearance over the swept path (negative = penetration); +inf
-    /// with no obstacles (JSON: see [`crate::scenario::reproduction_json`]).
+    /// with no obstacles (written as 1e9 in JSON by `lfd_scenario::reproduction_json`).
     pub min_clearance: f64,
     /// Distance from the goal at which the method ended before the last
     /// waypoint was pinned to the goal (0 for the adaptive method and plain

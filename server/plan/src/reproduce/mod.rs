@@ -46,8 +46,6 @@ pub use baselines::{classic_attraction, classic_repulsion};
 pub use request::{MAX_STEPS, Method, ReproduceParams, Tuning, validate_params};
 pub use verify::verify_path;
 
-pub(crate) use scene::compile;
-
 use crate::PlanError;
 use crate::geometry::V3;
 use lfd_learn::{Gmm, TrainedModel};
