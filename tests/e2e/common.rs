@@ -271,8 +271,8 @@ pub fn reproduce_request(skill: &str, sc: &Scenario) -> pb::ReproduceRequest {
         name: skill.into(),
         obstacles: sc.obstacles.clone(),
         steps: sc.steps,
-        tool_radius: sc.tool_radius,
-        margin: sc.margin,
+        tool_radius: Some(sc.tool_radius),
+        margin: Some(sc.margin),
         ..Default::default()
     }
 }

@@ -461,7 +461,7 @@ async fn bad_inputs_are_refused_and_change_nothing() {
         "start",
     );
     let mut rq = reproduce_request("sk", &sc);
-    rq.tool_radius = f64::NAN;
+    rq.tool_radius = Some(f64::NAN);
     expect(
         c.reproduce(rq).await.map(|_| ()),
         Code::InvalidArgument,

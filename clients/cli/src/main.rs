@@ -184,12 +184,12 @@ struct ReproduceArgs {
     /// Number of waypoints (start and goal included).
     #[arg(long, default_value_t = 200)]
     steps: i32,
-    /// Tool radius, metres.
-    #[arg(long, default_value_t = 0.004)]
-    tool_radius: f64,
-    /// Clearance beyond touching, metres.
-    #[arg(long, default_value_t = 0.001)]
-    margin: f64,
+    /// Tool radius, metres; 0 is a point tool [default: 0.004, the server's]
+    #[arg(long, value_name = "R")]
+    tool_radius: Option<f64>,
+    /// Clearance asked for beyond touching, metres; 0 allows touching [default: 0.001, the server's]
+    #[arg(long, value_name = "M")]
+    margin: Option<f64>,
     /// Avoidance method.
     #[arg(long, value_enum, default_value_t = MethodArg::Adaptive)]
     method: MethodArg,

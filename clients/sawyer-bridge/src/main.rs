@@ -56,9 +56,9 @@ pub struct Args {
     /// Obstacles: a JSON array of scenario-style obstacles, or an object with "obstacles".
     #[arg(long)]
     pub obstacles: Option<PathBuf>,
-    /// Tool radius, metres (0 = the service's default).
-    #[arg(long, default_value_t = 0.0)]
-    pub tool_radius: f64,
+    /// Tool radius, metres (default: the service's, 0.004; 0 is a point tool).
+    #[arg(long)]
+    pub tool_radius: Option<f64>,
     /// Number of waypoints (0 = the service's default, 200).
     #[arg(long, default_value_t = 0)]
     pub steps: i32,

@@ -278,8 +278,8 @@ pub fn train_config_from_pb(c: Option<pb::TrainingConfig>) -> Result<TrainConfig
             window: orf(c.dtw_window, d.align.window),
         },
         max_iter: or(nonneg("max_iterations", c.max_iterations)?, d.max_iter),
-        tolerance: orf(c.tolerance, d.tolerance),
-        reg_covar: orf(c.regularization, d.reg_covar),
+        tolerance: c.tolerance.unwrap_or(d.tolerance),
+        reg_covar: c.regularization.unwrap_or(d.reg_covar),
         restarts: or(nonneg("restarts", c.restarts)?, d.restarts),
         seed: c.seed,
     })
@@ -454,12 +454,10 @@ pub fn reproduce_from_pb(r: pb::ReproduceRequest) -> Result<engine::ReproduceReq
             start: (!r.start.is_empty()).then_some(r.start),
             goal: (!r.goal.is_empty()).then_some(r.goal),
             obstacles,
-            tool_radius: if r.tool_radius == 0.0 {
-                d.tool_radius
-            } else {
-                r.tool_radius
-            },
-            margin: if r.margin == 0.0 { d.margin } else { r.margin },
+            // Explicit presence: an unset field takes the default, a set 0
+            // is a point tool / no margin.
+            tool_radius: r.tool_radius.unwrap_or(d.tool_radius),
+            margin: r.margin.unwrap_or(d.margin),
             steps: if r.steps == 0 {
                 d.steps
             } else {
@@ -544,6 +542,28 @@ mod tests {
             ..Default::default()
         }));
         assert!(matches!(c, Err(EngineError::InvalidArgument(_))));
+    }
+
+    #[test]
+    fn zero_tool_radius_and_margin_are_values_not_defaults() {
+        let d = ReproduceParams::default();
+        let unset = reproduce_from_pb(pb::ReproduceRequest::default()).unwrap();
+        assert_eq!(unset.params.tool_radius, d.tool_radius);
+        assert_eq!(unset.params.margin, d.margin);
+        let point = reproduce_from_pb(pb::ReproduceRequest {
+            tool_radius: Some(0.0),
+            margin: Some(0.0),
+            ..Default::default()
+        })
+        .unwrap();
+        assert_eq!((point.params.tool_radius, point.params.margin), (0.0, 0.0));
+        let c = train_config_from_pb(Some(pb::TrainingConfig {
+            tolerance: Some(0.0),
+            regularization: Some(0.0),
+            ..Default::default()
+        }))
+        .unwrap();
+        assert_eq!((c.tolerance, c.reg_covar), (0.0, 0.0));
     }
 
     #[test]
