@@ -1,8 +1,9 @@
 """Python client of the ``lfd.v1`` skill service.
 
-The protobuf/gRPC modules are generated from ``proto/`` by ``generate.py``
-(``python3 clients/python/generate.py``); they are importable as
-``lfd_client.pb`` (messages) and ``lfd_client.pb_grpc`` (stub).
+The protobuf/gRPC modules are generated from the repository's ``proto/`` when
+the package is built (``pip install ./clients/python``); they are importable as
+``lfd_client.pb`` (messages, with typed ``.pyi`` stubs) and
+``lfd_client.pb_grpc`` (the generated ``SkillServiceStub``).
 
 >>> from lfd_client import Client
 >>> c = Client("127.0.0.1:50051")
@@ -19,16 +20,18 @@ from __future__ import annotations
 
 import csv
 import os
-from typing import Callable, Iterable, Iterator, Mapping, Optional, Sequence
+from typing import Callable, Iterable, Iterator, List, Mapping, Optional, Sequence, Tuple
 
 import grpc
 
 try:
     from lfd_client.lfd.v1 import skill_service_pb2 as pb
     from lfd_client.lfd.v1 import skill_service_pb2_grpc as pb_grpc
-except ImportError as e:  # pragma: no cover - only without generated code
+except ImportError as e:  # pragma: no cover - only in a source tree never built
     raise ImportError(
-        "lfd_client: generated code missing; run `python3 clients/python/generate.py` first"
+        "lfd_client: the generated lfd.v1 modules are missing; install the package "
+        "(`pip install ./clients/python`) or, to work on it in place, run "
+        "`python3 clients/python/generate.py`"
     ) from e
 
 __all__ = ["Client", "pb", "pb_grpc", "read_csv", "obstacle_from_dict"]
@@ -49,7 +52,7 @@ def _resource(name: str) -> str:
     return name if name.startswith("skills/") else f"skills/{name}"
 
 
-def read_csv(path: str):
+def read_csv(path: str) -> Tuple[int, List[str], List[Tuple[float, List[float]]]]:
     """Reads one demonstration CSV (``t,x,y`` | ``t,x,y,z`` | ``t,right_j0..right_j6``,
     columns matched by name). Returns ``(space, joint_names, samples)`` with
     ``samples`` a list of ``(t, [values])``. Errors name the file and line."""
@@ -85,7 +88,7 @@ def read_csv(path: str):
 
 
 def obstacle_from_dict(o: Mapping) -> "pb.Obstacle":
-    """An obstacle in the scenario-file format (CONTRACTS §1) as a proto message."""
+    """An obstacle in the scenario-file format (see ``docs/scenario.md``) as a proto message."""
     oid = o.get("id", "")
     shapes = [k for k in o if k != "id"]
     if len(shapes) != 1:
@@ -138,9 +141,11 @@ class Client:
         return self.stub.CreateSkill(req, timeout=self.timeout).skill
 
     def get(self, name: str, revision: int = 0) -> "pb.Skill":
+        """One skill with its model (``revision`` 0 = latest; ``name@alias`` follows an alias)."""
         return self.stub.GetSkill(pb.GetSkillRequest(name=_resource(name), revision=revision), timeout=self.timeout).skill
 
-    def list(self, page_size: int = 100) -> list:
+    def list(self, page_size: int = 100) -> List["pb.Skill"]:
+        """Every skill, in name order (follows the pages)."""
         out, token = [], ""
         while True:
             r = self.stub.ListSkills(pb.ListSkillsRequest(page_size=page_size, page_token=token), timeout=self.timeout)
@@ -150,6 +155,7 @@ class Client:
             token = r.next_page_token
 
     def delete(self, name: str) -> None:
+        """Deletes a skill and all its revisions."""
         self.stub.DeleteSkill(pb.DeleteSkillRequest(name=_resource(name)), timeout=self.timeout)
 
     # --- demonstrations ---------------------------------------------------
@@ -212,14 +218,24 @@ class Client:
 
     # --- reproduction -----------------------------------------------------
     def reproduce(self, name: str, start: Optional[Sequence[float]] = None, goal: Optional[Sequence[float]] = None,
-                  obstacles: Iterable = (), steps: int = 200, tool_radius: float = 0.004, margin: float = 0.001,
-                  method: str = "adaptive", confidence: float = 0.0) -> "pb.ReproduceResponse":
+                  obstacles: Iterable = (), steps: int = 200, tool_radius: Optional[float] = None,
+                  margin: Optional[float] = None, method: str = "adaptive",
+                  confidence: float = 0.0) -> "pb.ReproduceResponse":
         """Plans a verified collision-free reproduction. ``obstacles`` are proto
-        ``Obstacle`` messages or dicts in the scenario format."""
+        ``Obstacle`` messages or dicts in the scenario format. ``tool_radius``
+        and ``margin`` (metres) left at ``None`` take the server's defaults
+        (0.004 and 0.001); ``tool_radius=0`` is a point tool, ``margin=0``
+        allows touching. The answer's ``verification.success`` says whether the
+        plan kept the margin and reached the goal (``reason`` says why not)."""
         obs = [o if isinstance(o, pb.Obstacle) else obstacle_from_dict(o) for o in obstacles]
+        if method not in _METHODS:
+            raise ValueError(f"method {method!r}: use one of {', '.join(_METHODS)}")
         req = pb.ReproduceRequest(name=_resource(name), start=start or [], goal=goal or [], obstacles=obs,
-                                  steps=steps, tool_radius=tool_radius, margin=margin,
-                                  method=_METHODS[method], confidence=confidence)
+                                  steps=steps, method=_METHODS[method], confidence=confidence)
+        if tool_radius is not None:
+            req.tool_radius = tool_radius
+        if margin is not None:
+            req.margin = margin
         return self.stub.Reproduce(req, timeout=self.timeout)
 
     def health(self, service: str = "") -> int:

@@ -3,7 +3,6 @@ import os
 import pathlib
 import socket
 import subprocess
-import sys
 import time
 
 import grpc
@@ -11,8 +10,9 @@ import pytest
 
 HERE = pathlib.Path(__file__).resolve().parent
 REPO = HERE.parent.parent.parent
-sys.path.insert(0, str(HERE.parent))
 
+# The package under test is the installed one (test.sh installs it into a
+# fresh virtual environment); the source tree is not on sys.path.
 from lfd_client import Client  # noqa: E402
 
 

@@ -108,3 +108,38 @@ def test_duplicate_create_already_exists_and_untrained_reproduce_fails(client):
     assert e.value.code() == grpc.StatusCode.FAILED_PRECONDITION
     assert any(s.name == f"skills/{name}" for s in client.list())
     client.delete(name)
+
+
+def test_point_tool_and_zero_margin_are_honoured(client, example_dir):
+    name = _name("py-point")
+    client.create(name, dimension=2)
+    client.upload_csv(name, *sorted(str(p) for p in example_dir.glob("demo-*.csv")))
+    client.train(name, components=6)
+    obstacles = json.loads((example_dir / "obstacles.json").read_text())["obstacles"]
+    default = client.reproduce(name, obstacles=obstacles)
+    point = client.reproduce(name, obstacles=obstacles, tool_radius=0.0)
+    assert point.verification.success, point.verification.reason
+    assert default.verification.success, default.verification.reason
+    for c in point.verification.clearances:
+        assert c.clearance >= 0.001 - 1e-9, (c.obstacle_id, c.clearance)
+    # The planner is deterministic: had the server read 0 as "default" the two
+    # answers would be the same.
+    assert ([list(w.position) for w in point.trajectory]
+            != [list(w.position) for w in default.trajectory]), "tool_radius=0 was planned as the default tool"
+    # Unset fields keep the documented defaults; NaN is refused by name.
+    with pytest.raises(grpc.RpcError) as e:
+        client.reproduce(name, tool_radius=float("nan"))
+    assert e.value.code() == grpc.StatusCode.INVALID_ARGUMENT
+    assert "tool_radius" in e.value.details()
+    client.delete(name)
+
+
+def test_the_example_script_runs_against_the_server(server):
+    import pathlib
+    import subprocess
+    import sys
+    example = pathlib.Path(__file__).resolve().parent.parent / "examples" / "sweep.py"
+    out = subprocess.run([sys.executable, str(example), "--server", server],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "success=True" in out.stdout, out.stdout

@@ -2,9 +2,9 @@
 """Trains the paper's sweeping skill (examples/paper-sweep) on an lfd-server and
 reproduces it around the three obstacles.
 
-    python3 clients/python/generate.py          # once
+    pip install ./clients/python                 # once
     lfd-server &                                 # or: cargo run -p lfd-service --bin lfd-server
-    python3 clients/python/example.py [--server 127.0.0.1:50051]
+    python3 clients/python/examples/sweep.py [--server 127.0.0.1:50051]
 """
 import argparse
 import json
@@ -12,11 +12,11 @@ import pathlib
 import sys
 import uuid
 
-HERE = pathlib.Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
-from lfd_client import Client  # noqa: E402
+from lfd_client import Client
 
-EXAMPLE = HERE.parent.parent / "examples" / "paper-sweep"
+HERE = pathlib.Path(__file__).resolve().parent
+
+EXAMPLE = HERE.parent.parent.parent / "examples" / "paper-sweep"
 
 
 def main() -> int:
