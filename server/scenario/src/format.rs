@@ -5,6 +5,9 @@
 //! Every error names the file, the key path and what is wrong, e.g.
 //! `paper-sweep.json: obstacles[1].box.half_extents: expected 2 numbers, got 3`.
 //!
+//! Any obstacle may carry a `motion` (see [`crate::Motion`]); a scenario with
+//! at least one is a moving scenario.
+//!
 //! Keys beyond the documented format that are accepted (all optional):
 //! `confidence` (ellipse scale in standard deviations, default 2),
 //! `demonstrations[i].id`, `obstacles[i].box.orientation` (3-D quaternion
@@ -13,6 +16,7 @@
 
 use crate::ScenarioError;
 use crate::json::{P, kind, short};
+use crate::motion::{Motion, translated};
 use crate::obstacles::parse_obstacles_value;
 use lfd_learn::{ComponentChoice, Criterion, Demonstration, TrainConfig};
 use lfd_plan::{Method, Obstacle, ReproduceParams};
@@ -64,6 +68,8 @@ pub struct Scenario {
     pub confidence: f64,
     /// Obstacles.
     pub obstacles: Vec<Obstacle>,
+    /// The motion of each obstacle (same order; None = static).
+    pub motions: Vec<Option<Motion>>,
 }
 
 impl Scenario {
@@ -268,9 +274,11 @@ impl Scenario {
                 ),
             ));
         }
-        let obstacles = match m.get("obstacles") {
-            None => vec![],
-            Some(v) => parse_obstacles_value(&p, "obstacles", v, dimension)?,
+        let (obstacles, motions) = match m.get("obstacles") {
+            None => (vec![], vec![]),
+            Some(v) => parse_obstacles_value(&p, "obstacles", v, dimension, true)?
+                .into_iter()
+                .unzip(),
         };
         Ok(Scenario {
             name,
@@ -286,6 +294,7 @@ impl Scenario {
             steps,
             confidence,
             obstacles,
+            motions,
         })
     }
 
@@ -323,6 +332,88 @@ impl Scenario {
             seed: self.seed,
             ..TrainConfig::default()
         }
+    }
+
+    /// Whether any obstacle moves.
+    pub fn is_moving(&self) -> bool {
+        self.motions.iter().any(Option::is_some)
+    }
+
+    /// The obstacles where they are at time `t` (seconds from the start of
+    /// execution).
+    pub fn obstacles_at(&self, t: f64) -> Vec<Obstacle> {
+        self.obstacles
+            .iter()
+            .zip(&self.motions)
+            .map(|(o, m)| match m {
+                Some(m) => translated(o, &m.offset_at(t)),
+                None => o.clone(),
+            })
+            .collect()
+    }
+
+    /// Each obstacle's velocity at time `t` (zero for static ones).
+    pub fn velocities_at(&self, t: f64) -> Vec<Vec<f64>> {
+        self.motions
+            .iter()
+            .map(|m| match m {
+                Some(m) => m.velocity_at(t),
+                None => vec![0.0; self.dimension],
+            })
+            .collect()
+    }
+
+    /// Time of the last motion entry of any obstacle (0 when none moves).
+    pub fn motion_end(&self) -> f64 {
+        self.motions
+            .iter()
+            .flatten()
+            .map(Motion::end)
+            .fold(0.0, f64::max)
+    }
+
+    /// The demonstrated peak speed: the largest speed over 0.2 s chords of
+    /// any demonstration (a demonstration shorter than 0.2 s counts with its
+    /// whole chord), m/s.
+    pub fn demonstrated_peak_speed(&self) -> f64 {
+        let mut peak: f64 = 0.0;
+        for (_, rows) in &self.demonstrations {
+            let mut j = 0;
+            for i in 0..rows.len() {
+                while j < rows.len() && rows[j][0] - rows[i][0] < 0.2 - 1e-12 {
+                    j += 1;
+                }
+                let k = if j < rows.len() {
+                    j
+                } else if i == 0 {
+                    rows.len() - 1
+                } else {
+                    break;
+                };
+                let dt = rows[k][0] - rows[i][0];
+                if dt > 0.0 {
+                    let d: f64 = rows[k][1..]
+                        .iter()
+                        .zip(&rows[i][1..])
+                        .map(|(a, b)| (a - b) * (a - b))
+                        .sum();
+                    peak = peak.max(d.sqrt() / dt);
+                }
+            }
+        }
+        peak
+    }
+
+    /// The mean demonstration duration, seconds.
+    pub fn demonstrated_duration(&self) -> f64 {
+        let n = self.demonstrations.len().max(1) as f64;
+        self.demonstrations
+            .iter()
+            .map(|(_, r)| {
+                r.last().map(|l| l[0]).unwrap_or(0.0) - r.first().map(|f| f[0]).unwrap_or(0.0)
+            })
+            .sum::<f64>()
+            / n
     }
 
     /// The reproduction request for `method`.

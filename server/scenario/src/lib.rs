@@ -12,11 +12,13 @@ mod error;
 pub mod eval;
 mod format;
 pub(crate) mod json;
+mod motion;
 mod obstacles;
 mod run;
 
 pub use error::ScenarioError;
 pub use format::{Scenario, TrainSpec};
+pub use motion::{Motion, MotionEntry, translated};
 pub use obstacles::parse_obstacles;
 pub use run::{
     NO_OBSTACLE_CLEARANCE, ScenarioOutcome, reproduce_timed, reproduction_json, run_scenario,

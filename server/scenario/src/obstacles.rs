@@ -1,7 +1,9 @@
 //! Obstacle lists in the scenario format: `sphere`, `box`, `capsule` and
-//! `convex_hull`, each with an optional `id`.
+//! `convex_hull`, each with an optional `id` and, in scenario files, an
+//! optional `motion`.
 use crate::ScenarioError;
 use crate::json::{P, kind};
+use crate::motion::{Motion, parse_motion};
 use lfd_plan::{Obstacle, Shape};
 use serde_json::Value;
 
@@ -16,15 +18,25 @@ pub fn parse_obstacles(
     let root: Value =
         serde_json::from_str(text).map_err(|e| p.err("", format!("not valid JSON: {e}")))?;
     let m = p.obj("", &root, &["obstacles"], &["obstacles"])?;
-    parse_obstacles_value(&p, "obstacles", &m["obstacles"], dim)
+    Ok(
+        parse_obstacles_value(&p, "obstacles", &m["obstacles"], dim, false)?
+            .into_iter()
+            .map(|(o, _)| o)
+            .collect(),
+    )
 }
+
+/// Whether a motion is allowed: in scenario files, not in obstacles files
+/// (a reproduction plans for one instant).
+pub(crate) type AllowMotion = bool;
 
 pub(crate) fn parse_obstacles_value(
     p: &P,
     key: &str,
     v: &Value,
     dim: usize,
-) -> Result<Vec<Obstacle>, ScenarioError> {
+    allow_motion: AllowMotion,
+) -> Result<Vec<(Obstacle, Option<Motion>)>, ScenarioError> {
     let arr = p.arr(key, v)?;
     let mut out = Vec::with_capacity(arr.len());
     let mut ids = std::collections::HashSet::new();
@@ -33,9 +45,19 @@ pub(crate) fn parse_obstacles_value(
         let om = p.obj(
             &ok,
             o,
-            &["id", "sphere", "box", "capsule", "convex_hull"],
+            &["id", "sphere", "box", "capsule", "convex_hull", "motion"],
             &[],
         )?;
+        let motion = match om.get("motion") {
+            Some(_) if !allow_motion => {
+                return Err(p.err(
+                    &format!("{ok}.motion"),
+                    "moving obstacles belong in a scenario file (lfd scenario run); a reproduction plans for one instant",
+                ));
+            }
+            Some(mv) => Some(parse_motion(p, &format!("{ok}.motion"), mv, dim)?),
+            None => None,
+        };
         let id = match om.get("id") {
             Some(Value::String(s)) => s.clone(),
             Some(v) => {
@@ -49,7 +71,10 @@ pub(crate) fn parse_obstacles_value(
         if !ids.insert(id.clone()) {
             return Err(p.err(&format!("{ok}.id"), format!("duplicate obstacle id {id:?}")));
         }
-        let kinds: Vec<&String> = om.keys().filter(|k| k.as_str() != "id").collect();
+        let kinds: Vec<&String> = om
+            .keys()
+            .filter(|k| k.as_str() != "id" && k.as_str() != "motion")
+            .collect();
         if kinds.len() != 1 {
             return Err(p.err(
                 &ok,
@@ -134,7 +159,7 @@ pub(crate) fn parse_obstacles_value(
         obstacle
             .validate(dim)
             .map_err(|e| p.err(&sk, e.to_string()))?;
-        out.push(obstacle);
+        out.push((obstacle, motion));
     }
     Ok(out)
 }

@@ -110,3 +110,74 @@ fn selection_train_spec_converts() {
     assert_eq!(p.obstacles.len(), 1);
     assert_eq!(s.demonstrations().unwrap().len(), 1);
 }
+
+#[test]
+fn moving_obstacles_parse_strictly() {
+    let base = r#"{"dimension": 2, "demonstrations": [{"samples": [[0,0,0],[1,1,1],[2,2,2],[3,3,3]]}],
+        "obstacles": [{"id": "o1", "sphere": {"center": [0.5, 0.5], "radius": 0.1}, "motion": MOTION}]}"#;
+    let s = Scenario::parse(
+        "m.json",
+        &base.replace("MOTION", "[[0, 0, 0], [2, 0.2, -0.4]]"),
+    )
+    .unwrap();
+    assert!(s.is_moving());
+    assert_eq!(s.motion_end(), 2.0);
+    match &s.obstacles_at(1.0)[0].shape {
+        lfd_plan::Shape::Sphere { center, .. } => {
+            assert!((center[0] - 0.6).abs() < 1e-12 && (center[1] - 0.3).abs() < 1e-12)
+        }
+        _ => unreachable!(),
+    }
+    assert_eq!(s.velocities_at(1.0)[0], vec![0.1, -0.2]);
+    assert_eq!(s.velocities_at(5.0)[0], vec![0.0, 0.0]);
+    let cases = [
+        (
+            "[]",
+            "m.json: obstacles[0].motion: a motion needs at least one entry",
+        ),
+        (
+            "[[0, 1]]",
+            "m.json: obstacles[0].motion[0]: expected 3 numbers [t, dx, dy]",
+        ),
+        (
+            "[[0, 1, 2, 3]]",
+            "obstacles[0].motion[0]: expected 3 numbers",
+        ),
+        ("[[-1, 0, 0]]", "obstacles[0].motion[0][0]: t must be ≥ 0"),
+        (
+            "[[1, 0, 0], [1, 1, 1]]",
+            "obstacles[0].motion[1][0]: t must be strictly greater",
+        ),
+        (
+            "[[2, 0, 0], [1, 1, 1]]",
+            "obstacles[0].motion[1][0]: t must be strictly greater",
+        ),
+        (
+            "[[0, 0, \"x\"]]",
+            "obstacles[0].motion[0]: expected 3 numbers",
+        ),
+        ("{\"t\": 0}", "obstacles[0].motion: expected an array"),
+    ];
+    for (m, want) in cases {
+        let e = Scenario::parse("m.json", &base.replace("MOTION", m))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(want), "{m}: {e}\nwanted: {want}");
+    }
+    // an obstacles file (one instant) refuses motions
+    let e = lfd_scenario::parse_obstacles(
+        "o.json",
+        r#"{"obstacles": [{"id": "o1", "sphere": {"center": [0, 0], "radius": 1}, "motion": [[0, 0, 0]]}]}"#,
+        2,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("o.json: obstacles[0].motion: moving obstacles belong in a scenario file"),
+        "{e}"
+    );
+    // static scenarios are not moving
+    let s = load("paper-sweep.json");
+    assert!(!s.is_moving() && s.motion_end() == 0.0);
+    assert!(s.demonstrated_peak_speed() > 0.0);
+}
