@@ -42,7 +42,8 @@ echo "python client: sdist, a wheel from the sdist, installed into a second fres
 "$VPY" -m build -q --outdir "$WORK/dist" "$HERE" >"$WORK/build.log" 2>&1 \
   || { tail -40 "$WORK/build.log" >&2; echo "python client: python -m build failed" >&2; exit 1; }
 ls "$WORK/dist"
-tar -tzf "$WORK"/dist/lfd_client-*.tar.gz | grep -q "proto/lfd/v1/skill_service.proto" \
+tar -tzf "$WORK"/dist/lfd_client-*.tar.gz >"$WORK/sdist.txt"
+grep -q "proto/lfd/v1/skill_service.proto" "$WORK/sdist.txt" \
   || { echo "python client: the sdist lacks proto/lfd/v1/skill_service.proto" >&2; exit 1; }
 "$PY" -m venv "$WORK/wheel-venv"
 WPY="$WORK/wheel-venv/bin/python"
