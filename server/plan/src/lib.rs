@@ -13,6 +13,7 @@ pub mod error;
 pub(crate) mod geometry;
 pub mod obstacle;
 pub mod reproduce;
+pub mod track;
 
 pub use collider::Collider;
 pub use error::PlanError;
