@@ -8,6 +8,7 @@ mod msgs;
 mod obstacles;
 mod plan;
 mod ros;
+mod timing;
 
 use std::path::PathBuf;
 
@@ -80,6 +81,9 @@ pub struct Args {
     /// Acceleration limit as a multiple of the (scaled) velocity limit, 1/s.
     #[arg(long, default_value_t = 2.0)]
     pub accel_ratio: f64,
+    /// Jerk limit as a multiple of the acceleration limit, 1/s.
+    #[arg(long, default_value_t = 10.0)]
+    pub jerk_ratio: f64,
     /// Constrain only the tool axis (pointing down); rotation about it is free.
     #[arg(long)]
     pub free_yaw: bool,
@@ -119,6 +123,8 @@ fn vec3(v: &Value, key: &str, ctx: &str) -> anyhow::Result<Vec<f64>> {
 
 /// What the service returned, ready for planning.
 struct Reproduction {
+    /// The skill's mean demonstration duration (None offline).
+    demonstrated: Option<f64>,
     times: Vec<f64>,
     positions: Vec<Vec<f64>>,
     table: Option<plan::Table>,
@@ -165,6 +171,7 @@ fn reproduction_file(path: &std::path::Path, args: &Args) -> anyhow::Result<Repr
         )?);
     }
     Ok(Reproduction {
+        demonstrated: None,
         times,
         positions,
         table: table_arg(args)?,
@@ -243,6 +250,7 @@ async fn reproduce(args: &Args) -> anyhow::Result<Reproduction> {
         eprintln!("warning: the service's verification failed: {}", v.reason);
     }
     Ok(Reproduction {
+        demonstrated: skill.model.as_ref().map(|m| m.duration),
         times: resp.trajectory.iter().map(|w| w.t).collect(),
         positions: resp.trajectory.into_iter().map(|w| w.position).collect(),
         table,
@@ -272,6 +280,14 @@ async fn run(args: &Args) -> anyhow::Result<()> {
     if !(args.speed_ratio > 0.0 && args.speed_ratio <= 1.0) {
         bail!("--speed-ratio must be in (0, 1], got {}", args.speed_ratio);
     }
+    for (flag, v) in [
+        ("--accel-ratio", args.accel_ratio),
+        ("--jerk-ratio", args.jerk_ratio),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            bail!("{flag} must be a number > 0, got {v}");
+        }
+    }
     let chain = load_chain(args)?;
     let rep = reproduce(args).await?;
     let cartesian = plan::to_base_frame(&rep.positions, rep.table).map_err(|e| anyhow!(e))?;
@@ -279,6 +295,7 @@ async fn run(args: &Args) -> anyhow::Result<()> {
     let settings = plan::PlanSettings {
         speed_ratio: args.speed_ratio,
         accel_per_velocity: args.accel_ratio,
+        jerk_per_acceleration: args.jerk_ratio,
         free_yaw: args.free_yaw,
         ..Default::default()
     };
@@ -289,17 +306,24 @@ async fn run(args: &Args) -> anyhow::Result<()> {
             n => bail!("--from-joints takes 7 joint values, got {n}"),
         };
         let seed = current.unwrap_or(&lfd_kinematics::sawyer::NEUTRAL);
-        let traj = plan::plan(
+        let mut traj = plan::plan(
             &chain, &cartesian, &rep.times, yaw, seed, current, &settings,
         )
         .map_err(|e| anyhow!(e))?;
+        traj.demonstrated_duration = rep.demonstrated;
         if args.json {
             println!("{}", serde_json::to_string(&traj)?);
         } else {
+            let end = traj.points.last().map(|p| p.time_from_start).unwrap_or(0.0);
+            let pace = match rep.demonstrated {
+                Some(d) if d > 0.0 => {
+                    format!(" ({:.2}x the demonstrated {d:.2} s)", end / d)
+                }
+                _ => String::new(),
+            };
             println!(
-                "{} points over {:.2} s, max tracking error {:.3} mm (dry run: nothing sent)",
+                "{} points over {end:.2} s{pace}, max tracking error {:.3} mm (dry run: nothing sent)",
                 traj.points.len(),
-                traj.points.last().map(|p| p.time_from_start).unwrap_or(0.0),
                 traj.max_tracking_error * 1e3
             );
         }

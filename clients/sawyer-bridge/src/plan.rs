@@ -5,6 +5,8 @@ use lfd_kinematics::nalgebra::{Rotation3, Vector3};
 use lfd_kinematics::{Chain, IkOptions, IkTarget, OrientationTarget, sawyer};
 use serde::Serialize;
 
+use crate::timing::{Limits, RetimeOptions, Timed, retime};
+
 /// Where a 2-D task frame lies in the base frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Table {
@@ -21,6 +23,8 @@ pub struct TrajPoint {
     pub positions: Vec<f64>,
     /// Joint velocities, rad/s.
     pub velocities: Vec<f64>,
+    /// Joint accelerations, rad/s².
+    pub accelerations: Vec<f64>,
     /// Seconds from the start.
     pub time_from_start: f64,
 }
@@ -36,6 +40,10 @@ pub struct JointTrajectory {
     pub cartesian: Vec<[f64; 3]>,
     /// Largest distance between FK of `points` and `cartesian`, metres.
     pub max_tracking_error: f64,
+    /// The skill's demonstrated duration (mean over its demonstrations),
+    /// seconds, when known: compare with the last `time_from_start`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub demonstrated_duration: Option<f64>,
 }
 
 /// Settings of the planner.
@@ -45,6 +53,8 @@ pub struct PlanSettings {
     pub speed_ratio: f64,
     /// Acceleration limit per joint = this × velocity limit (1/s) × speed ratio.
     pub accel_per_velocity: f64,
+    /// Jerk limit per joint = this × acceleration limit (1/s).
+    pub jerk_per_acceleration: f64,
     /// Only the tool axis is constrained (pointing down), rotation about it free.
     pub free_yaw: bool,
     /// Largest FK-vs-path distance accepted, metres.
@@ -56,6 +66,7 @@ impl Default for PlanSettings {
         Self {
             speed_ratio: 0.3,
             accel_per_velocity: 2.0,
+            jerk_per_acceleration: 10.0,
             free_yaw: false,
             tracking_tolerance: 1e-3,
         }
@@ -108,132 +119,6 @@ pub fn hermite(p0: f64, p1: f64, v0: f64, v1: f64, h: f64, t: f64) -> (f64, f64)
     )
 }
 
-/// Largest |velocity| and |acceleration| over a cubic Hermite segment.
-fn hermite_peaks(p0: f64, p1: f64, v0: f64, v1: f64, h: f64) -> (f64, f64) {
-    let d = p1 - p0;
-    let a2 = (3.0 * d / h - 2.0 * v0 - v1) / h;
-    let a3 = (-2.0 * d / h + v0 + v1) / (h * h);
-    let mut vmax = v0.abs().max(v1.abs());
-    if a3.abs() > 1e-15 {
-        let ts = -a2 / (3.0 * a3);
-        if ts > 0.0 && ts < h {
-            vmax = vmax.max((v0 + 2.0 * a2 * ts + 3.0 * a3 * ts * ts).abs());
-        }
-    }
-    let amax = (2.0 * a2).abs().max((2.0 * a2 + 6.0 * a3 * h).abs());
-    (vmax, amax)
-}
-
-/// Point velocities for durations `dt` (Fritsch–Carlson-limited averages, zero
-/// at both ends and where the motion reverses, so positions never overshoot).
-fn point_velocities(q: &[Vec<f64>], dt: &[f64]) -> Vec<Vec<f64>> {
-    let n = q.len();
-    let dof = q.first().map(|v| v.len()).unwrap_or(0);
-    let mut v = vec![vec![0.0; dof]; n];
-    for i in 1..n.saturating_sub(1) {
-        for j in 0..dof {
-            let s0 = (q[i][j] - q[i - 1][j]) / dt[i - 1];
-            let s1 = (q[i + 1][j] - q[i][j]) / dt[i];
-            if s0 * s1 <= 0.0 {
-                continue;
-            }
-            let avg = (s0 * dt[i] + s1 * dt[i - 1]) / (dt[i - 1] + dt[i]);
-            let cap = 3.0 * s0.abs().min(s1.abs());
-            v[i][j] = avg.signum() * avg.abs().min(cap);
-        }
-    }
-    v
-}
-
-/// Time parameterisation.
-///
-/// 1. Path parameter τ = the time the path takes at full speed: each segment
-///    lasts `Δτ = maxⱼ |Δqⱼ| / vmaxⱼ`, so a path speed `u = dτ/dt ≤ 1` keeps
-///    every joint within its velocity limit; `u` is also capped so that no
-///    segment is faster than the skill's own timing (`min_dt`).
-/// 2. A trapezoidal speed profile along τ (forward and backward passes, path
-///    acceleration ≤ min of `amaxⱼ / vmaxⱼ`), starting and ending at rest.
-/// 3. Safety net on the actual interpolant: if any cubic Hermite segment's peak
-///    velocity or acceleration exceeds a limit, all durations are stretched by
-///    the same factor, until none does.
-///
-/// Returns the times of the points and their velocities.
-pub fn time_parameterise(
-    q: &[Vec<f64>],
-    min_dt: &[f64],
-    vmax: &[f64],
-    amax: &[f64],
-) -> (Vec<f64>, Vec<Vec<f64>>) {
-    let n = q.len();
-    if n < 2 {
-        return (vec![0.0; n], vec![vec![0.0; vmax.len()]; n]);
-    }
-    // Headroom for the difference between the profile and the Hermite interpolant.
-    let k_acc = 0.8
-        * (0..vmax.len())
-            .map(|j| amax[j] / vmax[j])
-            .fold(f64::INFINITY, f64::min);
-    let dtau: Vec<f64> = (0..n - 1)
-        .map(|k| {
-            (0..vmax.len())
-                .map(|j| (q[k + 1][j] - q[k][j]).abs() / vmax[j])
-                .fold(0.0, f64::max)
-        })
-        .collect();
-    let cap: Vec<f64> = (0..n - 1)
-        .map(|k| {
-            let skill = min_dt.get(k).copied().unwrap_or(0.0);
-            if skill > 0.0 {
-                (0.95_f64).min(dtau[k] / skill)
-            } else {
-                0.95
-            }
-        })
-        .collect();
-    let mut u = vec![0.0_f64; n];
-    for k in 0..n - 1 {
-        u[k + 1] = cap[k].min((u[k] * u[k] + 2.0 * k_acc * dtau[k]).sqrt());
-        if k + 1 < n - 1 {
-            u[k + 1] = u[k + 1].min(cap[k + 1]);
-        }
-    }
-    u[n - 1] = 0.0;
-    for k in (0..n - 1).rev() {
-        u[k] = u[k].min((u[k + 1] * u[k + 1] + 2.0 * k_acc * dtau[k]).sqrt());
-    }
-    let mut dt: Vec<f64> = (0..n - 1)
-        .map(|k| {
-            let s = u[k] + u[k + 1];
-            let by_profile = if s > 1e-12 { 2.0 * dtau[k] / s } else { 0.0 };
-            by_profile
-                .max(min_dt.get(k).copied().unwrap_or(0.0))
-                .max(1e-3)
-        })
-        .collect();
-    // Safety net: one global stretch (keeps the profile's shape; velocities
-    // scale with 1/c, accelerations with 1/c²) until no segment exceeds a limit.
-    let mut v = point_velocities(q, &dt);
-    for _ in 0..50 {
-        let mut f: f64 = 1.0;
-        for k in 0..n - 1 {
-            for j in 0..vmax.len() {
-                let (pv, pa) = hermite_peaks(q[k][j], q[k + 1][j], v[k][j], v[k + 1][j], dt[k]);
-                f = f.max(pv / vmax[j]).max((pa / amax[j]).sqrt());
-            }
-        }
-        if f <= 1.0 + 1e-9 {
-            break;
-        }
-        dt.iter_mut().for_each(|d| *d *= f * 1.001);
-        v = point_velocities(q, &dt);
-    }
-    let mut t = vec![0.0; n];
-    for k in 0..n - 1 {
-        t[k + 1] = t[k] + dt[k];
-    }
-    (t, v)
-}
-
 /// Samples the trajectory (cubic Hermite between points) at time `t`.
 pub fn sample(points: &[TrajPoint], t: f64) -> (Vec<f64>, Vec<f64>) {
     let last = points.last().expect("non-empty trajectory");
@@ -263,10 +148,65 @@ pub fn sample(points: &[TrajPoint], t: f64) -> (Vec<f64>, Vec<f64>) {
     (pos, vel)
 }
 
-/// Solves IK along `cartesian` (tool pointing down), time-parameterises the
-/// joint path and checks that FK of the result tracks the path within the
-/// tolerance — all before anything moves. `times` are the skill's waypoint
-/// times (the trajectory is never faster than the skill). With `current`
+/// The joint limits the trajectory is timed for: the URDF velocity limits ×
+/// the speed ratio, and acceleration and jerk limits derived from them.
+pub fn timing_limits(chain: &Chain, settings: &PlanSettings) -> Limits {
+    let velocity: Vec<f64> = chain
+        .limits()
+        .iter()
+        .map(|l| l.velocity * settings.speed_ratio)
+        .collect();
+    let acceleration: Vec<f64> = velocity
+        .iter()
+        .map(|v| v * settings.accel_per_velocity)
+        .collect();
+    let jerk = acceleration
+        .iter()
+        .map(|a| a * settings.jerk_per_acceleration)
+        .collect();
+    Limits {
+        velocity,
+        acceleration,
+        jerk,
+    }
+}
+
+/// Points of a timed spline, shifted by `t_off`, skipping the first `skip`.
+fn points_of(timed: Timed, t_off: f64, skip: usize) -> impl Iterator<Item = TrajPoint> {
+    timed
+        .positions
+        .into_iter()
+        .zip(timed.velocities)
+        .zip(timed.accelerations)
+        .zip(timed.times)
+        .skip(skip)
+        .map(
+            move |(((positions, velocities), accelerations), t)| TrajPoint {
+                positions,
+                velocities,
+                accelerations,
+                time_from_start: t + t_off,
+            },
+        )
+}
+
+/// Distance from `p` to the segment `a`–`b`.
+fn to_segment(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
+    let d = b - a;
+    let l2 = d.norm_squared();
+    let s = if l2 > 0.0 {
+        ((p - a).dot(&d) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (p - (a + d * s)).norm()
+}
+
+/// Solves IK along `cartesian` (tool pointing down), times the joint path
+/// (see [`crate::timing`]: the skill's time stamps wherever the velocity,
+/// acceleration and jerk limits allow, local slowdowns elsewhere) and checks
+/// that FK of the result tracks the path within the tolerance — all before
+/// anything moves. `times` are the skill's waypoint times. With `current`
 /// (live mode), the current joints are prepended with a joint-space approach.
 pub fn plan(
     chain: &Chain,
@@ -295,16 +235,43 @@ pub fn plan(
             orientation,
         })
         .collect();
+    // No rest-posture pull: each waypoint's solution is the smallest joint
+    // change from the previous one, so the self-motion along the path is as
+    // smooth as the path itself (a pull applied only while far from
+    // converged would kink it where the waypoints get dense).
     let opts = IkOptions {
-        rest: Some(sawyer::NEUTRAL.to_vec()),
+        rest: None,
         ..IkOptions::default()
     };
     let sols = chain
         .ik_path(&targets, seed, &opts)
         .map_err(|e| format!("unreachable path, nothing was sent to the robot: {e}"))?;
+    // Polished: the timing differentiates the joint path three times, so
+    // solver tolerance would show up as jerk.
     let mut qs: Vec<Vec<f64>> = sols.into_iter().map(|s| s.q).collect();
+    for (q, t) in qs.iter_mut().zip(&targets) {
+        chain.refine(t, q, 3).map_err(|e| e.to_string())?;
+    }
+    plan_joints(chain, cartesian, times, qs, current, settings)
+}
 
-    // Tracking check at every point and between points (joint interpolation).
+/// Times a joint path that tracks `cartesian` point by point (from IK, or
+/// the joint trajectory of a whole-arm answer) and checks the tracking.
+pub fn plan_joints(
+    chain: &Chain,
+    cartesian: &[Vector3<f64>],
+    times: &[f64],
+    mut qs: Vec<Vec<f64>>,
+    current: Option<&[f64]>,
+    settings: &PlanSettings,
+) -> Result<JointTrajectory, String> {
+    if qs.len() != cartesian.len() {
+        return Err(format!(
+            "{} joint points for {} waypoints",
+            qs.len(),
+            cartesian.len()
+        ));
+    }
     let mut max_err: f64 = 0.0;
     for (k, (q, p)) in qs.iter().zip(cartesian).enumerate() {
         let e = (chain.fk(q).map_err(|e| e.to_string())?.translation.vector - p).norm();
@@ -317,44 +284,12 @@ pub fn plan(
         }
         max_err = max_err.max(e);
     }
-    for k in 0..qs.len().saturating_sub(1) {
-        let mid: Vec<f64> = qs[k]
-            .iter()
-            .zip(&qs[k + 1])
-            .map(|(a, b)| 0.5 * (a + b))
-            .collect();
-        let pm = 0.5 * (cartesian[k] + cartesian[k + 1]);
-        let e = (chain
-            .fk(&mid)
-            .map_err(|e| e.to_string())?
-            .translation
-            .vector
-            - pm)
-            .norm();
-        if e > settings.tracking_tolerance {
-            return Err(format!(
-                "between waypoints {k} and {}: the joint path leaves the task path by {:.2} mm (tolerance {:.2} mm); use more steps; nothing was sent",
-                k + 1,
-                e * 1e3,
-                settings.tracking_tolerance * 1e3
-            ));
-        }
-    }
-
-    let limits = chain.limits();
-    let vmax: Vec<f64> = limits
-        .iter()
-        .map(|l| l.velocity * settings.speed_ratio)
-        .collect();
-    let amax: Vec<f64> = vmax
-        .iter()
-        .map(|v| v * settings.accel_per_velocity)
-        .collect();
-    let min_dt: Vec<f64> = times.windows(2).map(|w| (w[1] - w[0]).max(0.0)).collect();
+    let limits = timing_limits(chain, settings);
+    let ropts = RetimeOptions::default();
     let mut points: Vec<TrajPoint> = Vec::new();
     if let Some(cur) = current {
         // Joint-space approach from the current joints to the first waypoint,
-        // from rest to rest, then the skill.
+        // from rest to rest, as fast as the limits allow; then the skill.
         let gap = cur
             .iter()
             .zip(&qs[0])
@@ -371,34 +306,77 @@ pub fn plan(
                         .collect()
                 })
                 .collect();
-            let (t, v) = time_parameterise(&approach, &[], &vmax, &amax);
-            points.extend(approach.into_iter().zip(v).zip(t).map(
-                |((positions, velocities), time_from_start)| TrajPoint {
-                    positions,
-                    velocities,
-                    time_from_start,
-                },
-            ));
+            let timed = retime(&approach, &vec![0.0; steps], &limits, &ropts)?;
+            points.extend(points_of(timed, 0.0, 0));
         } else {
             qs[0] = cur.to_vec();
         }
     }
-    // The approach ends at rest at q0, which is also the skill's first point.
-    let skip = usize::from(!points.is_empty());
-    let t_off = points.last().map(|p| p.time_from_start).unwrap_or(0.0);
-    let (t, v) = time_parameterise(&qs, &min_dt, &vmax, &amax);
-    points.extend(qs.into_iter().zip(v).zip(t).skip(skip).map(
-        |((positions, velocities), time_from_start)| TrajPoint {
-            positions,
-            velocities,
-            time_from_start: time_from_start + t_off,
-        },
-    ));
+    if qs.len() == 1 {
+        if points.is_empty() {
+            points.push(TrajPoint {
+                positions: qs[0].clone(),
+                velocities: vec![0.0; qs[0].len()],
+                accelerations: vec![0.0; qs[0].len()],
+                time_from_start: 0.0,
+            });
+        }
+    } else {
+        let nominal: Vec<f64> = (0..qs.len() - 1)
+            .map(|k| match (times.get(k), times.get(k + 1)) {
+                (Some(a), Some(b)) => b - a,
+                _ => 0.0,
+            })
+            .collect();
+        let timed = retime(&qs, &nominal, &limits, &ropts)?;
+        // Tracking between the points: FK of the spline at every segment's
+        // midpoint against the task path between the waypoints around it.
+        let mut way = 0;
+        for k in 0..timed.times.len() - 1 {
+            if let Some(i) = timed.source[k] {
+                way = i;
+            }
+            let h = timed.times[k + 1] - timed.times[k];
+            let mid: Vec<f64> = (0..qs[0].len())
+                .map(|j| {
+                    hermite(
+                        timed.positions[k][j],
+                        timed.positions[k + 1][j],
+                        timed.velocities[k][j],
+                        timed.velocities[k + 1][j],
+                        h,
+                        h / 2.0,
+                    )
+                    .0
+                })
+                .collect();
+            let p = chain
+                .fk(&mid)
+                .map_err(|e| e.to_string())?
+                .translation
+                .vector;
+            let next = (way + 1).min(cartesian.len() - 1);
+            let e = to_segment(&p, &cartesian[way], &cartesian[next]);
+            if e > settings.tracking_tolerance {
+                return Err(format!(
+                    "between waypoints {way} and {next}: the joint path leaves the task path by {:.2} mm (tolerance {:.2} mm); use more steps; nothing was sent",
+                    e * 1e3,
+                    settings.tracking_tolerance * 1e3
+                ));
+            }
+            max_err = max_err.max(e);
+        }
+        // The approach ends at rest at q0, which is also the skill's first point.
+        let skip = usize::from(!points.is_empty());
+        let t_off = points.last().map(|p| p.time_from_start).unwrap_or(0.0);
+        points.extend(points_of(timed, t_off, skip));
+    }
     Ok(JointTrajectory {
         joint_names: chain.joint_names(),
         points,
         cartesian: cartesian.iter().map(|p| [p.x, p.y, p.z]).collect(),
         max_tracking_error: max_err,
+        demonstrated_duration: None,
     })
 }
 
@@ -434,8 +412,37 @@ mod tests {
         );
     }
 
+    /// Independent check of a trajectory: positions sampled every 2 ms
+    /// (cubic Hermite between points, as the followers interpolate) and
+    /// finite differences for velocity, acceleration and jerk.
+    fn check_by_finite_differences(traj: &JointTrajectory, lim: &Limits) {
+        let chain = sawyer::chain("right_hand").unwrap();
+        let limits = chain.limits();
+        let end = traj.points.last().unwrap().time_from_start;
+        let dt = 0.002;
+        let n = (end / dt).ceil() as usize + 1;
+        let p: Vec<Vec<f64>> = (0..n)
+            .map(|i| sample(&traj.points, i as f64 * dt).0)
+            .collect();
+        for i in 3..n {
+            for j in 0..7 {
+                let v = (p[i][j] - p[i - 1][j]) / dt;
+                let a = (p[i][j] - 2.0 * p[i - 1][j] + p[i - 2][j]) / (dt * dt);
+                let jk = (p[i][j] - 3.0 * p[i - 1][j] + 3.0 * p[i - 2][j] - p[i - 3][j])
+                    / (dt * dt * dt);
+                assert!(v.abs() <= lim.velocity[j] * 1.01, "joint {j} v {v} at {i}");
+                assert!(
+                    a.abs() <= lim.acceleration[j] * 1.02,
+                    "joint {j} a {a} at {i}"
+                );
+                assert!(jk.abs() <= lim.jerk[j] * 1.05, "joint {j} jerk {jk} at {i}");
+                assert!(p[i][j] >= limits[j].lower && p[i][j] <= limits[j].upper);
+            }
+        }
+    }
+
     #[test]
-    fn planned_trajectory_respects_velocity_and_tracks_path() {
+    fn planned_trajectory_respects_the_limits_and_tracks_path() {
         let chain = sawyer::chain("right_hand").unwrap();
         let (c, t) = line(60);
         let s = PlanSettings::default();
@@ -450,37 +457,38 @@ mod tests {
         )
         .unwrap();
         assert!(traj.max_tracking_error < 1e-4);
-        let limits = chain.limits();
-        // Dense sampling of the executed (Hermite) trajectory.
-        let end = traj.points.last().unwrap().time_from_start;
-        let mut prev = sample(&traj.points, 0.0).0;
-        let dt = 0.002;
-        let mut tt = dt;
-        while tt <= end + dt {
-            let (p, v) = sample(&traj.points, tt);
-            for j in 0..7 {
-                let lim = limits[j].velocity * s.speed_ratio * 1.0001;
-                assert!(
-                    v[j].abs() <= lim,
-                    "joint {j} velocity {} > {lim} at {tt}",
-                    v[j]
-                );
-                assert!(((p[j] - prev[j]) / dt).abs() <= lim * 1.01);
-                assert!(p[j] >= limits[j].lower && p[j] <= limits[j].upper);
-            }
-            prev = p;
-            tt += dt;
-        }
+        check_by_finite_differences(&traj, &timing_limits(&chain, &s));
         // Starts at the current joints, ends still.
         assert_eq!(traj.points[0].positions, sawyer::NEUTRAL.to_vec());
-        assert!(
-            traj.points
-                .last()
-                .unwrap()
-                .velocities
-                .iter()
-                .all(|v| *v == 0.0)
-        );
+        let last = traj.points.last().unwrap();
+        assert!(last.velocities.iter().all(|v| v.abs() < 1e-12));
+        assert!(last.accelerations.iter().all(|a| a.abs() < 1e-9));
+    }
+
+    #[test]
+    fn a_smooth_skill_keeps_its_timing() {
+        // A table sweep with a smooth 3 cm bump, 200 waypoints over 3.6 s
+        // (the demonstrated pace of the paper's sweep).
+        let chain = sawyer::chain("right_hand").unwrap();
+        let n = 200;
+        let c: Vec<Vector3<f64>> = (0..n)
+            .map(|i| {
+                let s = i as f64 / (n - 1) as f64;
+                // Minimum-jerk progress along the path, as a person moves.
+                let u = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
+                Vector3::new(
+                    0.55 + 0.25 * u,
+                    -0.1 + 0.03 * (std::f64::consts::PI * u).sin(),
+                    0.1,
+                )
+            })
+            .collect();
+        let t: Vec<f64> = (0..n).map(|i| 3.6 * i as f64 / (n - 1) as f64).collect();
+        let s = PlanSettings::default();
+        let traj = plan(&chain, &c, &t, 0.0, &sawyer::NEUTRAL, None, &s).unwrap();
+        let end = traj.points.last().unwrap().time_from_start;
+        assert!(end <= 3.6 * 1.2, "executed {end} s for a 3.6 s skill");
+        check_by_finite_differences(&traj, &timing_limits(&chain, &s));
     }
 
     #[test]

@@ -371,7 +371,7 @@ where
                         .map(|p| trajectory_msgs::JointTrajectoryPoint {
                             positions: p.positions.clone(),
                             velocities: p.velocities.clone(),
-                            accelerations: vec![],
+                            accelerations: p.accelerations.clone(),
                             effort: vec![],
                             time_from_start: ros_duration(p.time_from_start),
                         })

@@ -327,6 +327,39 @@ impl Chain {
         })
     }
 
+    /// Polishes a solution to machine precision: undamped Gauss–Newton steps
+    /// on the task error (no null-space terms, so the posture does not
+    /// drift), inside the joint limits. For callers that differentiate the
+    /// joint path (timing), where solver tolerance would show as noise.
+    /// Returns the remaining (position, orientation) error.
+    pub fn refine(
+        &self,
+        target: &IkTarget,
+        q: &mut [f64],
+        steps: usize,
+    ) -> Result<(f64, f64), KinematicsError> {
+        let limits = self.limits();
+        let mut err = (f64::INFINITY, f64::INFINITY);
+        for _ in 0..=steps {
+            let (tip, jac) = self.jacobian(q)?;
+            let (e, j, pe, oe) = task_error(&tip, &jac, target, 1.0);
+            err = (pe, oe);
+            if pe < 1e-11 && oe < 1e-11 {
+                break;
+            }
+            let mut a = &j * j.transpose();
+            for r in 0..a.nrows() {
+                a[(r, r)] += 1e-12;
+            }
+            let Some(ch) = a.cholesky() else { break };
+            let dq = j.transpose() * ch.solve(&e);
+            for (i, v) in q.iter_mut().enumerate() {
+                *v = (*v + dq[i]).clamp(limits[i].lower, limits[i].upper);
+            }
+        }
+        Ok(err)
+    }
+
     /// Solves IK along a path, each waypoint seeded from the previous solution
     /// so the joint path is continuous. The first waypoint starts from `seed`
     /// and, if that fails, from the rest posture turned toward the target.
