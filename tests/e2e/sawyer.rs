@@ -334,10 +334,16 @@ async fn bridge_executes_a_skill_on_the_fake_sawyer() {
     let points = dry["points"].as_array().unwrap();
     let cart = dry["cartesian"].as_array().unwrap();
     assert_eq!(dry["joint_names"].as_array().unwrap().len(), 7);
-    assert_eq!(points.len(), cart.len());
+    // The spline's two inserted knots (in the first and last segments, for
+    // zero end accelerations) have no waypoint of their own.
+    assert_eq!(points.len(), cart.len() + 2);
+    let tracked: Vec<&Value> = std::iter::once(&points[0])
+        .chain(&points[2..points.len() - 2])
+        .chain(std::iter::once(&points[points.len() - 1]))
+        .collect();
     assert!(dry["max_tracking_error"].as_f64().unwrap() < 1e-3);
     let chain = lfd_kinematics::sawyer::chain("right_hand").unwrap();
-    for (p, c) in points.iter().zip(cart) {
+    for (p, c) in tracked.into_iter().zip(cart) {
         let q: Vec<f64> = p["positions"]
             .as_array()
             .unwrap()
