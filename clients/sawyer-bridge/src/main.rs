@@ -338,7 +338,9 @@ async fn run(args: &Args) -> anyhow::Result<()> {
             &cartesian,
             &rep.times,
             yaw,
-            current,
+            // The same IK seed as a dry run: what was dry-run is what runs;
+            // the approach from the current joints is prepended.
+            &lfd_kinematics::sawyer::NEUTRAL,
             Some(current),
             &settings,
         )

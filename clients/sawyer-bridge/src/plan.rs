@@ -235,16 +235,33 @@ pub fn plan(
             orientation,
         })
         .collect();
-    // No rest-posture pull: each waypoint's solution is the smallest joint
-    // change from the previous one, so the self-motion along the path is as
-    // smooth as the path itself (a pull applied only while far from
-    // converged would kink it where the waypoints get dense).
+    // The first waypoint is solved with the pull toward the neutral pose (so
+    // the posture does not depend on where the arm happens to be); the rest
+    // without it: each solution is then the smallest joint change from the
+    // previous one, and the self-motion along the path is as smooth as the
+    // path itself (a pull applied only while far from converged would kink
+    // it where the waypoints get dense).
+    let first = chain
+        .ik(
+            &targets[0],
+            seed,
+            &IkOptions {
+                rest: Some(sawyer::NEUTRAL.to_vec()),
+                ..IkOptions::default()
+            },
+        )
+        .or_else(|_| {
+            chain
+                .ik_path(&targets[..1], seed, &sawyer::ik_options())
+                .map(|mut v| v.remove(0))
+        })
+        .map_err(|e| format!("unreachable path, nothing was sent to the robot: {e}"))?;
     let opts = IkOptions {
         rest: None,
         ..IkOptions::default()
     };
     let sols = chain
-        .ik_path(&targets, seed, &opts)
+        .ik_path(&targets, &first.q, &opts)
         .map_err(|e| format!("unreachable path, nothing was sent to the robot: {e}"))?;
     // Polished: the timing differentiates the joint path three times, so
     // solver tolerance would show up as jerk.
