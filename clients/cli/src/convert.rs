@@ -47,6 +47,8 @@ fn waypoints(w: &[pb::Waypoint]) -> Vec<Waypoint> {
         .map(|w| Waypoint {
             t: w.t,
             position: w.position.clone(),
+            velocity: w.velocity.clone(),
+            acceleration: w.acceleration.clone(),
         })
         .collect()
 }
@@ -74,6 +76,10 @@ pub fn response_to_domain(r: &pb::ReproduceResponse) -> (Reproduction, (f64, f64
                 clearance: c.clearance,
             })
             .collect(),
+        max_turn: v.max_turn,
+        peak_acceleration: v.peak_acceleration,
+        peak_jerk: v.peak_jerk,
+        duration_ratio: v.duration_ratio,
     };
     let timing = r
         .timing

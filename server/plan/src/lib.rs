@@ -19,6 +19,6 @@ pub use collider::Collider;
 pub use error::PlanError;
 pub use obstacle::{Obstacle, Shape};
 pub use reproduce::{
-    Method, ObstacleClearance, ReproduceParams, Reproduction, Tuning, Verification, Waypoint,
-    adjusted_gmm, reproduce, reproduce_with, verify_path,
+    Method, ObstacleClearance, ReproduceParams, Reproduction, Smoothness, Tuning, Verification,
+    Waypoint, adjusted_gmm, path_smoothness, reproduce, reproduce_with, verify_path,
 };

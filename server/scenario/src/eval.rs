@@ -6,8 +6,9 @@ use lfd_plan::{Collider, Method, Reproduction, Tuning, reproduce_with};
 use serde::{Deserialize, Serialize};
 
 /// Methods compared, in table order.
-pub const METHODS: [Method; 4] = [
+pub const METHODS: [Method; 5] = [
     Method::Adaptive,
+    Method::Modulation,
     Method::None,
     Method::ClassicApf,
     Method::PaperEq27,
@@ -128,7 +129,7 @@ pub fn evaluate(scenarios: &[Scenario]) -> EvalTable {
 pub fn evaluate_with(scenarios: &[Scenario], tuning: &Tuning) -> EvalTable {
     let mut rows = vec![];
     let mut errors = vec![];
-    let mut far_tot = [(0usize, 0usize); 4];
+    let mut far_tot = [(0usize, 0usize); METHODS.len()];
     for s in scenarios {
         let demos = match s.demonstrations() {
             Ok(d) => d,
@@ -219,6 +220,7 @@ fn name(m: Method) -> &'static str {
         Method::None => "plain GMR (no avoidance)",
         Method::ClassicApf => "classic APF",
         Method::PaperEq27 => "paper Eq. 27 literal",
+        Method::Modulation => "DS modulation (Huber 2019)",
     }
 }
 

@@ -76,7 +76,14 @@ pub fn reproduction_json(r: &Reproduction, train_s: f64, reproduce_s: f64) -> Va
     let wps = |w: &[lfd_plan::Waypoint]| -> Value {
         Value::Array(
             w.iter()
-                .map(|p| json!({"t": p.t, "position": p.position}))
+                .map(|p| {
+                    let mut w = json!({"t": p.t, "position": p.position});
+                    if !p.velocity.is_empty() {
+                        w["velocity"] = json!(p.velocity);
+                        w["acceleration"] = json!(p.acceleration);
+                    }
+                    w
+                })
                 .collect(),
         )
     };
@@ -93,6 +100,10 @@ pub fn reproduction_json(r: &Reproduction, train_s: f64, reproduce_s: f64) -> Va
             "adjusted_components": v.adjusted_components,
             "reason": v.reason.clone().unwrap_or_default(),
             "clearances": v.clearances.iter().map(|c| json!({"obstacle_id": c.obstacle_id, "clearance": finite(c.clearance)})).collect::<Vec<_>>(),
+            "max_turn": v.max_turn,
+            "peak_acceleration": v.peak_acceleration,
+            "peak_jerk": v.peak_jerk,
+            "duration_ratio": v.duration_ratio,
         },
         "timing": {"train_s": train_s, "reproduce_s": reproduce_s},
     })

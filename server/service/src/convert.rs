@@ -479,6 +479,8 @@ fn waypoints(w: &[Waypoint]) -> Vec<pb::Waypoint> {
         .map(|p| pb::Waypoint {
             t: p.t,
             position: p.position.clone(),
+            velocity: p.velocity.clone(),
+            acceleration: p.acceleration.clone(),
         })
         .collect()
 }
@@ -512,6 +514,10 @@ pub fn reproduction_to_pb(o: &ReproduceOutcome) -> pb::ReproduceResponse {
                 .collect(),
             arm_min_clearance: o.arm.as_ref().map(|a| a.0),
             worst_link: o.arm.as_ref().map(|a| a.1.clone()).unwrap_or_default(),
+            max_turn: v.max_turn,
+            peak_acceleration: v.peak_acceleration,
+            peak_jerk: v.peak_jerk,
+            duration_ratio: v.duration_ratio,
         }),
         timing: Some(pb::Timing {
             train_s: o.train_seconds,

@@ -426,6 +426,7 @@ mod tests {
             .map(|i| Waypoint {
                 t: i as f64 * 0.1,
                 position: vec![0.0, -0.1 + 0.01 * i as f64],
+                ..Waypoint::default()
             })
             .collect();
         let far = Obstacle {

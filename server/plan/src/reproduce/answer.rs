@@ -3,13 +3,20 @@
 
 use serde::{Deserialize, Serialize};
 
-/// A time-stamped position.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// A time-stamped position, with the velocity and acceleration a robot
+/// should have there (empty when not computed).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 pub struct Waypoint {
     /// Seconds from the start.
     pub t: f64,
     /// Position.
     pub position: Vec<f64>,
+    /// Velocity, m/s (same dimension as `position`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub velocity: Vec<f64>,
+    /// Acceleration, m/s² (same dimension as `position`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub acceleration: Vec<f64>,
 }
 
 /// Clearance to one obstacle.
@@ -44,6 +51,20 @@ pub struct Verification {
     pub reason: Option<String>,
     /// Per-obstacle clearances.
     pub clearances: Vec<ObstacleClearance>,
+    /// Largest turn between consecutive 0.5 mm chords of the path, radians.
+    #[serde(default)]
+    pub max_turn: f64,
+    /// Largest acceleration at the waypoints' own time stamps (second
+    /// divided differences), m/s².
+    #[serde(default)]
+    pub peak_acceleration: f64,
+    /// Largest jerk at the waypoints' own time stamps (third divided differences), m/s³.
+    #[serde(default)]
+    pub peak_jerk: f64,
+    /// Duration of the answer over the demonstrated duration (1 = the
+    /// demonstrated timing; above 1 where a detour is longer).
+    #[serde(default)]
+    pub duration_ratio: f64,
 }
 
 /// Answer of [`super::reproduce`].

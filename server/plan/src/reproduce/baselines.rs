@@ -23,6 +23,20 @@ pub fn classic_attraction(x: &[f64], goal: &[f64], eta: f64) -> Vec<f64> {
     x.iter().zip(goal).map(|(a, g)| eta * (g - a)).collect()
 }
 
+/// Displacement of the following step (Eq. 28 with a short-range repulsion: a point at clearance c is lifted towards c₀): (c₀ − c)·f(c) with
+/// f = 1 for c ≤ c_p, f = (1/c − 1/c₀)/(1/c_p − 1/c₀) between, 0 for c ≥ c₀.
+pub fn follow_displacement(c: f64, cp: f64, c0: f64) -> f64 {
+    if c >= c0 {
+        return 0.0;
+    }
+    let f = if c <= cp {
+        1.0
+    } else {
+        ((1.0 / c - 1.0 / c0) / (1.0 / cp - 1.0 / c0)).clamp(0.0, 1.0)
+    };
+    ((c0 - c) * f).max(0.0)
+}
+
 /// Classic APF follower (Eq. 14-21) tracking the moving reference point.
 /// Returns the path (last waypoint pinned to the goal) and the distance from
 /// the goal at which the follower ended.
@@ -97,7 +111,7 @@ pub(crate) fn paper_eq27(p: &Prepared, gmm0: &Gmm) -> (Vec<V3>, Vec<usize>, f64)
 
 #[cfg(test)]
 mod tests {
-    use super::super::{classic_attraction, classic_repulsion, follow_displacement};
+    use super::{classic_attraction, classic_repulsion, follow_displacement};
 
     #[test]
     fn repulsion_is_zero_beyond_its_range() {

@@ -32,18 +32,23 @@
 mod adaptive;
 mod answer;
 mod baselines;
+mod modulation;
+mod qp;
 mod reference;
 mod request;
 mod scene;
+mod smooth;
+mod smoothness;
+mod timing;
 mod verify;
 
 #[cfg(test)]
 pub(crate) mod tests;
 
-pub use adaptive::follow_displacement;
 pub use answer::{ObstacleClearance, Reproduction, Verification, Waypoint};
-pub use baselines::{classic_attraction, classic_repulsion};
+pub use baselines::{classic_attraction, classic_repulsion, follow_displacement};
 pub use request::{MAX_STEPS, Method, ReproduceParams, Tuning, validate_params};
+pub use smoothness::{Smoothness, TURN_CHORD, path_smoothness};
 pub use verify::verify_path;
 
 use crate::PlanError;
@@ -70,16 +75,21 @@ pub fn reproduce_with(
     let (traj, adjusted, goal_error) = match params.method {
         Method::None => (p.reference.clone(), vec![], 0.0),
         Method::Adaptive => {
-            let (t, a, _) = adaptive::adaptive_best(&p);
-            (t, a, 0.0)
+            let out = adaptive::adaptive_best(&p);
+            (out.path, out.moved, 0.0)
         }
         Method::ClassicApf => {
             let (t, ge) = baselines::apf_follow(&p.ctx, &p.reference, &p.start, &p.goal);
             (t, vec![], ge)
         }
         Method::PaperEq27 => baselines::paper_eq27(&p, &model.gmm),
+        Method::Modulation => {
+            let times: Vec<f64> = p.phases.iter().map(|s| s * model.duration).collect();
+            let (t, ge) = modulation::modulation_follow(&p.ctx, &p.reference, &times, &p.goal);
+            (t, vec![], ge)
+        }
     };
-    let verification = verify::verify(
+    let mut verification = verify::verify(
         &p.ctx,
         &traj,
         &p.reference,
@@ -88,19 +98,35 @@ pub fn reproduce_with(
         goal_error,
         adjusted,
     );
+    // the demonstrated timing, stretched locally where the path is longer
+    let times = timing::time_stamps(&traj, &p.reference, &p.phases, model.duration);
+    let ref_times: Vec<f64> = p.phases.iter().map(|s| s * model.duration).collect();
+    let s = smoothness::smoothness_v3(&times, &traj);
+    verification.max_turn = s.max_turn;
+    verification.peak_acceleration = s.peak_acceleration;
+    verification.peak_jerk = s.peak_jerk;
+    verification.duration_ratio = if model.duration > 0.0 {
+        times.last().copied().unwrap_or(0.0) / model.duration
+    } else {
+        1.0
+    };
     let dim = p.ctx.dim;
-    let wp = |path: &[V3]| -> Vec<Waypoint> {
+    let wp = |path: &[V3], t: &[f64]| -> Vec<Waypoint> {
+        let (v, a) = timing::spline_derivatives(t, path);
         path.iter()
-            .zip(&p.phases)
-            .map(|(x, &s)| Waypoint {
-                t: s * model.duration,
+            .zip(t)
+            .zip(v.iter().zip(&a))
+            .map(|((x, &t), (v, a))| Waypoint {
+                t,
                 position: x.as_slice()[..dim].to_vec(),
+                velocity: v.as_slice()[..dim].to_vec(),
+                acceleration: a.as_slice()[..dim].to_vec(),
             })
             .collect()
     };
     Ok(Reproduction {
-        trajectory: wp(&traj),
-        reference: wp(&p.reference),
+        trajectory: wp(&traj, &times),
+        reference: wp(&p.reference, &ref_times),
         verification,
     })
 }
@@ -114,7 +140,8 @@ pub fn adjusted_gmm(
     tuning: &Tuning,
 ) -> Result<(Gmm, Vec<usize>), PlanError> {
     let p: Prepared = prepare(model, params, tuning)?;
-    let (_, moved, dmu) = adaptive::adaptive_best(&p);
+    let out = adaptive::adaptive_best(&p);
+    let (moved, dmu) = (out.moved, out.dmu);
     let mut g = model.gmm.clone();
     for &i in &moved {
         let mut m = g.components()[i].mean.clone();

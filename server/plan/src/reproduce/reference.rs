@@ -12,6 +12,13 @@ pub(crate) fn smooth(x: f64) -> f64 {
     x * x * x * (x * (x * 6.0 - 15.0) + 10.0)
 }
 
+/// End-blend weights (w₀, w₁) at phase s: w₀ falls from 1 to 0 over the
+/// first `end_blend` of the phase, w₁ rises from 0 to 1 over the last.
+pub(crate) fn blend_weights(s: f64, end_blend: f64) -> (f64, f64) {
+    let eb = end_blend.max(1e-9);
+    (1.0 - smooth(s / eb), smooth((s - (1.0 - eb)) / eb))
+}
+
 /// Responsibilities h_i(s) of each component for phase s (Eq. 9 on the time
 /// marginal): row j holds the K weights at phase j.
 pub(crate) fn phase_responsibilities(gmm: &Gmm, phases: &[f64]) -> Vec<Vec<f64>> {

@@ -8,29 +8,20 @@ use serde::{Deserialize, Serialize};
 /// Avoidance method.
 ///
 /// * [`Method::Adaptive`] (default): the paper's component adjustment
-///   (sec. 4.3) with our modified repulsion law, localisation and a final
-///   guard. Only components whose ellipse comes within d_th of an obstacle
-///   (grown by the tool radius) are moved (Fig. 2); each violated obstacle
-///   pushes all of them in one direction n_o across the path, away from it
-///   (the across direction with the least squared shift to clear). Because
-///   the GMR mean is linear in the spatial means (Eq. 6:
-///   ∂x̂(s)/∂μ_s,i = h_i(s)), moving the means by a_i n_o moves the
-///   reference by D(s) n_o, D(s) = Σ_i h_i(s) a_i. The default law of the
-///   modified APF (sec. 4.4) chooses a by least squares against the needed
-///   lift, regularised by each component's stiffness 1/σ_i² along n_o
-///   (σ_i² = n_oᵀ Σ_ss,i n_o): where the demonstrations varied (large σ) a
-///   component moves freely, where they agreed it resists. The change is
-///   localised by weights w_j = min(1, t_j / D(s_j)) (t_j: the shift point j
-///   needs), widened by a smoothstep envelope of [`Tuning::fade_length`], so
-///   the path equals the unadjusted reference away from obstacles; each
-///   point's push leans towards the obstacle's outward normal where that
-///   normal points to n_o's side. The push is iterated until the recomputed,
-///   localised reference clears by margin + [`Tuning::plan_epsilon`] +
-///   [`Tuning::overshoot`], followed by Eq. 28 with a short repulsion range,
-///   and guarded by projecting waypoints and swept segments out to the
-///   planned clearance (start and goal pinned). If obstacles of a narrow
-///   passage push against each other and the result fails verification, it
-///   is redone with close obstacles passed on one side.
+///   (sec. 4.3) chooses each obstacle's pass side and moves the affected
+///   components' means by one closed-form least-squares push (the modified
+///   APF's default law: each component resists by its stiffness 1/σ²
+///   along the push); GMR of the adjusted GMM is the smooth backbone. A
+///   trajectory optimisation then finds the path closest to the reference
+///   with a bounded displacement acceleration (Σ|e|² + λΣ|Δ²e|²) that keeps
+///   the tool's swept clearance by margin + [`Tuning::plan_epsilon`]
+///   (linearised half-spaces, Convex Feasible Set iterations; see the
+///   `smooth` module). The answer is C², equals the reference far from
+///   obstacles up to an exponentially decaying tail, and is timed by the
+///   demonstration, stretched locally where the detour is longer. If
+///   obstacles of a narrow passage push against each other and the result
+///   fails verification, it is redone with close obstacles passed on one
+///   side.
 /// * [`Method::PaperEq27`]: the paper literally: one push of each affected
 ///   component mean by the negative gradient of Eq. 27,
 ///   Û = ½k(1/d_min − 1/d_th)² − e^{σ_i²}. The −e^{σ_i²} term does not depend on
@@ -41,6 +32,9 @@ use serde::{Deserialize, Serialize};
 /// * [`Method::ClassicApf`]: Khatib's APF on the tool point: attraction
 ///   (Eq. 14-16) to the reference point of the current time, repulsion
 ///   (Eq. 17-18) from each obstacle within d_0, summed (Eq. 20-21).
+/// * [`Method::Modulation`]: the dynamical-system modulation peer (Huber,
+///   Billard & Slotine 2019, reference-direction variant) tracking the same
+///   reference; see the `modulation` module.
 /// * [`Method::None`]: the plain GMR reference.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 pub enum Method {
@@ -51,6 +45,8 @@ pub enum Method {
     PaperEq27,
     /// Classic APF (Khatib) on the tool point.
     ClassicApf,
+    /// Dynamical-system modulation (Huber, Billard & Slotine 2019), the peer.
+    Modulation,
     /// Plain GMR mean, no avoidance.
     None,
 }
@@ -92,7 +88,8 @@ impl Default for ReproduceParams {
 }
 
 /// Constants of the planner. The defaults are fixed by reasoning about the
-/// geometry (millimetre-scale tools and margins), not fitted to scenarios.
+/// geometry (millimetre-scale tools and margins) and the demonstrated
+/// timing, not fitted to scenarios.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Tuning {
     /// d_th of sec. 4.3 beyond the tool radius: a component is affected when
@@ -101,29 +98,25 @@ pub struct Tuning {
     /// Planned clearance beyond the margin, so that an independent check with
     /// slightly different geometry still sees the margin kept, metres.
     pub plan_epsilon: f64,
-    /// Overshoot of each push beyond the planned clearance, metres.
-    pub overshoot: f64,
-    /// Most push iterations.
-    pub max_iterations: usize,
-    /// Points whose clearance is below the planned one plus this are kept at
-    /// full adjustment (localisation window), metres.
-    pub window_buffer: f64,
-    /// Arc length over which the adjustment fades back to the reference, metres.
-    pub fade_length: f64,
     /// Fraction of the phase over which a new start or goal is absorbed.
     pub end_blend: f64,
-    /// Repulsion range of the following step (Eq. 28) beyond the planned clearance, metres.
-    pub follow_range: f64,
-    /// Passes of the final guard.
-    pub guard_passes: usize,
-    /// Lean each point's push direction towards the obstacle's outward normal where it points to the push side.
-    pub radial_blend: bool,
-    /// Localisation weight min(1, t_j/D_j) (true) or t_j/T (false), see `weights`.
-    pub exact_weights: bool,
     /// Relative weight λ of the components' stiffness 1/σ² in the push (modified APF default law).
     pub stiffness: f64,
-    /// The push loop leaves violations smaller than this to the final guard, metres.
-    pub guard_residual: f64,
+    /// Largest factor by which a push is scaled to reach every needed lift.
+    pub max_raise: f64,
+    /// Smoothing length ℓ of the trajectory optimisation, as a fraction of
+    /// the phase: λ = (ℓ (steps − 1))⁴ weighs the displacement's second
+    /// differences against its size (more where the reference is slow).
+    pub smoothing_length: f64,
+    /// Points within this distance of the planned clearance (at the
+    /// current iterate or on the reference) carry a clearance constraint, metres.
+    pub constraint_band: f64,
+    /// Least progress κ of every chord along the reference chord (Δr̂ · Δx ≥ κ |Δr|).
+    pub progress: f64,
+    /// Most convex iterations of the trajectory optimisation.
+    pub max_iterations: usize,
+    /// The iterations stop when no waypoint moves by more than this, metres.
+    pub converged: f64,
     /// Classic APF: influence distance d_0 beyond the tool radius, metres.
     pub apf_d0: f64,
     /// Classic APF: repulsive gain k of Eq. 17-18, m⁴ per step.
@@ -140,6 +133,8 @@ pub struct Tuning {
     pub eq27_max_push: f64,
     /// An APF follower that ends farther than this from the goal has stalled, metres.
     pub goal_tolerance: f64,
+    /// Modulation peer: tracking gain k of f = ṙ + k (r − x), per demonstrated duration.
+    pub modulation_gain: f64,
 }
 
 impl Default for Tuning {
@@ -147,17 +142,14 @@ impl Default for Tuning {
         Self {
             d_th: 0.003,
             plan_epsilon: 5e-5,
-            overshoot: 5e-5,
-            max_iterations: 80,
-            window_buffer: 0.002,
-            fade_length: 0.004,
             end_blend: 0.15,
-            follow_range: 5e-5,
-            guard_passes: 12,
-            radial_blend: true,
-            exact_weights: true,
             stiffness: 1e-3,
-            guard_residual: 3e-4,
+            max_raise: 3.0,
+            smoothing_length: 0.03,
+            constraint_band: 0.004,
+            progress: 0.25,
+            max_iterations: 30,
+            converged: 1e-5,
             apf_d0: 0.006,
             apf_k: 2e-12,
             apf_eta: 0.5,
@@ -166,6 +158,7 @@ impl Default for Tuning {
             eq27_k: 7.5e-12,
             eq27_max_push: 0.02,
             goal_tolerance: 0.002,
+            modulation_gain: 20.0,
         }
     }
 }

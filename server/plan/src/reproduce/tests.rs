@@ -106,13 +106,21 @@ fn adaptive_clears_a_disc_on_the_path_and_keeps_far_part() {
         "{:?}",
         v.adjusted_components
     );
-    // far from the obstacle the path is the reference, bit for bit
+    // far from the obstacle the path stays on the reference: the
+    // displacement decays exponentially (beam on an elastic foundation)
     let far = r.trajectory.iter().zip(&r.reference).filter(|(_, b)| {
         ((b.position[0] - 0.06).powi(2) + (b.position[1] - 0.05).powi(2)).sqrt() > 0.04
     });
+    let mut worst: f64 = 0.0;
     for (a, b) in far {
-        assert_eq!(a.position, b.position);
+        let d = ((a.position[0] - b.position[0]).powi(2) + (a.position[1] - b.position[1]).powi(2))
+            .sqrt();
+        worst = worst.max(d);
     }
+    assert!(worst < 1e-4, "far part moved by {worst} m");
+    // time stamps strictly increasing, the demonstrated timing far away
+    assert!(r.trajectory.windows(2).all(|w| w[1].t > w[0].t));
+    assert!((r.trajectory[1].t / r.reference[1].t - 1.0).abs() < 1e-3);
 }
 
 #[test]
@@ -251,6 +259,10 @@ proptest! {
         prop_assert_eq!(&r.trajectory[0].position, &vec![sx, sy]);
         prop_assert_eq!(&r.trajectory[steps - 1].position, &vec![gx, gy]);
         prop_assert_eq!(r.trajectory[0].t, 0.0);
-        prop_assert_eq!(r.trajectory[steps - 1].t, m.duration);
+        prop_assert_eq!(r.reference[steps - 1].t, m.duration);
+        // the demonstrated duration, stretched only where the path is longer
+        prop_assert!(r.trajectory.windows(2).all(|w| w[1].t > w[0].t));
+        prop_assert!(r.trajectory[steps - 1].t >= m.duration * (1.0 - 1e-12));
+        prop_assert!((r.trajectory[steps - 1].t / m.duration - r.verification.duration_ratio).abs() < 1e-9);
     }
 }

@@ -142,6 +142,10 @@ pub(crate) fn verify(
             Some(reasons.join("; "))
         },
         clearances,
+        max_turn: super::smoothness::max_turn(traj, super::smoothness::TURN_CHORD),
+        peak_acceleration: 0.0,
+        peak_jerk: 0.0,
+        duration_ratio: 1.0,
     }
 }
 
