@@ -8,6 +8,7 @@
 
 pub mod embedded;
 pub mod postgres;
+pub mod postgres_tls;
 
 use async_trait::async_trait;
 use lfd_learn::{Demonstration, TrainedModel};

@@ -41,7 +41,6 @@ use std::time::Duration;
 
 use async_trait::async_trait;
 use deadpool_postgres::{Manager, ManagerConfig, Pool, PoolError, RecyclingMethod, Runtime};
-use tokio_postgres::NoTls;
 use tokio_postgres::error::SqlState;
 
 use crate::{Page, SkillHead, SkillRecord, SkillStore, StoreError, new_etag, now_ms};
@@ -279,18 +278,20 @@ impl PostgresStore {
 
     /// [`PostgresStore::connect`] with explicit tuning.
     pub async fn connect_with(url: &str, options: PostgresOptions) -> Result<Self, StoreError> {
+        let (url, tls) = crate::postgres_tls::split(url)?;
         let mut pg: tokio_postgres::Config = url.parse().map_err(|e| {
             StoreError::Internal(format!(
                 "invalid PostgreSQL URL (expected postgres://user[:password]@host[:port]/database): {e}"
             ))
         })?;
+        pg.ssl_mode(tls.ssl_mode());
         pg.connect_timeout(options.connect_timeout);
         if pg.get_application_name().is_none() {
             pg.application_name("lfd-server");
         }
         let manager = Manager::from_config(
             pg,
-            NoTls,
+            crate::postgres_tls::connector(&tls)?,
             ManagerConfig {
                 recycling_method: RecyclingMethod::Fast,
             },

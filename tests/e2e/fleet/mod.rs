@@ -1,8 +1,9 @@
 //! Fleet end-to-end tests, one area per file: a real PostgreSQL started from
 //! the system's packages ([`pg`]), the PostgreSQL store's semantics
 //! ([`store`]), two server replicas on one database ([`replicas`]), a
-//! database crash and restart mid-load ([`crash`]), bearer-token scopes on
-//! every RPC ([`auth`]), TLS and mutual TLS ([`tls`]) and an ignored
+//! database crash and restart mid-load ([`crash`]), the store over TLS with
+//! libpq's `sslmode`s ([`pg_tls`]), bearer-token scopes on every RPC
+//! ([`auth`]), TLS and mutual TLS of the gRPC server ([`tls`]) and an ignored
 //! throughput bench ([`bench`]).
 //!
 //! Every PostgreSQL test prints `skipped: postgres not installed` and passes
@@ -13,6 +14,7 @@ mod auth;
 mod bench;
 mod crash;
 mod pg;
+mod pg_tls;
 mod replicas;
 mod store;
 mod tls;

@@ -3,6 +3,8 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use crate::common::free_port;
+
 /// A PostgreSQL cluster in a temporary directory, run as the `postgres` user
 /// when the tests run as root (initdb refuses root). Stopped on drop.
 pub struct PgHarness {
@@ -10,6 +12,16 @@ pub struct PgHarness {
     dir: tempfile::TempDir,
     port: u16,
     as_postgres: bool,
+    tls: bool,
+}
+
+/// TLS of a test cluster: `ssl = on` with this certificate and key (PEM),
+/// and `pg_hba.conf` refusing every TCP connection that is not TLS.
+pub struct PgTls {
+    /// Server certificate (PEM).
+    pub cert: String,
+    /// Server private key (PEM).
+    pub key: String,
 }
 
 fn pg_bin_dir() -> Option<PathBuf> {
@@ -38,18 +50,15 @@ fn is_root() -> bool {
         .unwrap_or(false)
 }
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
 impl PgHarness {
     /// initdb + start, or None (with the skip line printed) when PostgreSQL
     /// is not installed.
     pub fn start() -> Option<Self> {
+        Self::start_with(None)
+    }
+
+    /// [`PgHarness::start`], serving TLS only when `tls` is given.
+    pub fn start_with(tls: Option<PgTls>) -> Option<Self> {
         let Some(bin) = pg_bin_dir() else {
             println!("skipped: postgres not installed");
             return None;
@@ -74,6 +83,7 @@ impl PgHarness {
             dir,
             port: free_port(),
             as_postgres,
+            tls: tls.is_some(),
         };
         let data = h.data();
         h.run(
@@ -91,8 +101,33 @@ impl PgHarness {
                 "--no-sync",
             ],
         );
+        if let Some(t) = &tls {
+            h.write_owned("server.crt", &t.cert, 0o644);
+            h.write_owned("server.key", &t.key, 0o600);
+            h.write_owned(
+                "data/pg_hba.conf",
+                "local all all trust\nhostssl all all 127.0.0.1/32 trust\nhostnossl all all 127.0.0.1/32 reject\n",
+                0o600,
+            );
+        }
         h.start_server();
         Some(h)
+    }
+
+    /// Writes `text` to `name` in the cluster directory, owned by the
+    /// server's user, with `mode`.
+    fn write_owned(&self, name: &str, text: &str, mode: u32) {
+        use std::os::unix::fs::PermissionsExt;
+        let p = self.dir.path().join(name);
+        std::fs::write(&p, text).unwrap();
+        std::fs::set_permissions(&p, std::fs::Permissions::from_mode(mode)).unwrap();
+        if self.as_postgres {
+            let st = Command::new("chown")
+                .args(["postgres:", p.to_str().unwrap()])
+                .status()
+                .unwrap();
+            assert!(st.success(), "chown {name} failed");
+        }
     }
 
     fn data(&self) -> PathBuf {
@@ -124,11 +159,19 @@ impl PgHarness {
     }
 
     fn start_server(&self) {
-        let opts = format!(
+        let mut opts = format!(
             "-c listen_addresses=127.0.0.1 -p {} -c unix_socket_directories={} -c max_connections=100",
             self.port,
             self.dir.path().display()
         );
+        if self.tls {
+            let d = self.dir.path();
+            opts.push_str(&format!(
+                " -c ssl=on -c ssl_cert_file={} -c ssl_key_file={}",
+                d.join("server.crt").display(),
+                d.join("server.key").display()
+            ));
+        }
         let data = self.data();
         let log = self.dir.path().join("log");
         self.run(
@@ -173,6 +216,11 @@ impl PgHarness {
     /// `postgres://postgres@127.0.0.1:PORT/postgres`.
     pub fn url(&self) -> String {
         format!("postgres://postgres@127.0.0.1:{}/postgres", self.port)
+    }
+
+    /// The loopback port.
+    pub fn port(&self) -> u16 {
+        self.port
     }
 
     /// Directory of the cluster (data, log).

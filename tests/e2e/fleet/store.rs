@@ -10,7 +10,8 @@ use lfd_store::{SkillRecord, SkillStore, StoreError, StoredDemonstration};
 
 use super::pg::PgHarness;
 
-fn record(id: &str) -> SkillRecord {
+/// A new, empty 2-D skill record.
+pub(super) fn record(id: &str) -> SkillRecord {
     SkillRecord {
         id: id.to_string(),
         revision: 0,
