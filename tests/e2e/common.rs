@@ -450,6 +450,11 @@ pub struct TestPki {
 
 /// Makes a fresh [`TestPki`].
 pub fn test_pki() -> TestPki {
+    test_pki_for(&["localhost", "127.0.0.1"])
+}
+
+/// A fresh [`TestPki`] whose server certificate names `server_names`.
+pub fn test_pki_for(server_names: &[&str]) -> TestPki {
     use rcgen::{
         BasicConstraints, CertificateParams, CertifiedIssuer, DnType, ExtendedKeyUsagePurpose,
         IsCa, KeyPair,
@@ -469,10 +474,51 @@ pub fn test_pki() -> TestPki {
     };
     TestPki {
         server: leaf(
-            vec!["localhost".into(), "127.0.0.1".into()],
+            server_names.iter().map(|s| s.to_string()).collect(),
             ExtendedKeyUsagePurpose::ServerAuth,
         ),
         client: leaf(vec!["robot-1".into()], ExtendedKeyUsagePurpose::ClientAuth),
         ca: ca.pem(),
     }
+}
+
+/// `GET path` over HTTP/1.0 from `addr` (Prometheus, the metrics endpoint);
+/// (status code, body).
+pub fn http_get(addr: SocketAddr, path: &str) -> std::io::Result<(u16, String)> {
+    use std::io::{Read, Write};
+    let mut s = std::net::TcpStream::connect_timeout(&addr, Duration::from_secs(5))?;
+    s.set_read_timeout(Some(Duration::from_secs(10)))?;
+    write!(s, "GET {path} HTTP/1.0\r\nHost: {addr}\r\n\r\n")?;
+    let mut raw = Vec::new();
+    s.read_to_end(&mut raw)?;
+    let text = String::from_utf8_lossy(&raw).into_owned();
+    let (head, body) = text.split_once("\r\n\r\n").unwrap_or((&text, ""));
+    let status = head
+        .split_whitespace()
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .unwrap_or(0);
+    Ok((status, body.to_string()))
+}
+
+/// Percent-encodes a URL query value.
+pub fn url_encode(s: &str) -> String {
+    s.bytes()
+        .map(|b| match b {
+            b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'-' | b'_' | b'.' | b'~' => {
+                (b as char).to_string()
+            }
+            _ => format!("%{b:02X}"),
+        })
+        .collect()
+}
+
+/// A free loopback port (bound and released; for servers that take a port
+/// number rather than reporting the one they bound).
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
 }

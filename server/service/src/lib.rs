@@ -12,9 +12,16 @@ pub mod convert;
 pub mod engine;
 pub mod error;
 pub mod grpc;
+pub mod health_check;
+pub mod metrics;
+pub mod metrics_http;
 pub mod names;
+pub mod observed_store;
 pub mod robot;
+pub mod rpc_kinds;
+pub mod rpc_layer;
 pub mod server;
+pub mod telemetry;
 pub mod tls;
 
 pub use engine::{Engine, Limits};

@@ -57,6 +57,13 @@ struct Cli {
     /// CA of client certificates (PEM); requires clients to present one (mTLS).
     #[arg(long, env = "LFD_TLS_CLIENT_CA")]
     tls_client_ca: Option<std::path::PathBuf>,
+    /// Serve Prometheus metrics at http://ADDR/metrics (off unless given).
+    #[arg(long, env = "LFD_METRICS_LISTEN")]
+    metrics_listen: Option<SocketAddr>,
+    /// Export OpenTelemetry traces over OTLP/gRPC to this collector
+    /// (`http://HOST:4317`; off unless given).
+    #[arg(long, env = "LFD_OTLP_ENDPOINT")]
+    otlp_endpoint: Option<String>,
     #[command(subcommand)]
     command: Option<Command>,
 }
@@ -65,7 +72,7 @@ struct Cli {
 enum Command {
     /// Asks a running server's health service; exits 0 iff it is SERVING.
     Health {
-        /// Server address (`HOST:PORT` or `http://HOST:PORT`).
+        /// Server address (`HOST:PORT`, `http://…` or `https://…`).
         #[arg(long, default_value = DEFAULT_LISTEN)]
         addr: String,
         /// Service to ask about (empty = the whole server).
@@ -74,60 +81,35 @@ enum Command {
         /// Give up after this many seconds.
         #[arg(long, default_value_t = 3.0)]
         timeout: f64,
+        /// CA of the server's certificate (PEM); connects over TLS.
+        #[arg(long, env = "LFD_HEALTH_TLS_CA")]
+        tls_ca: Option<std::path::PathBuf>,
+        /// Name the server's certificate must carry (default: the host of
+        /// --addr, `localhost` for 0.0.0.0).
+        #[arg(long, env = "LFD_HEALTH_TLS_DOMAIN")]
+        tls_domain: Option<String>,
+        /// Client certificate (PEM), for a server that requires mTLS.
+        #[arg(long, env = "LFD_HEALTH_TLS_CLIENT_CERT", requires = "tls_client_key")]
+        tls_client_cert: Option<std::path::PathBuf>,
+        /// Client private key (PEM).
+        #[arg(long, env = "LFD_HEALTH_TLS_CLIENT_KEY", requires = "tls_client_cert")]
+        tls_client_key: Option<std::path::PathBuf>,
     },
 }
 
-fn init_logs(format: LogFormat) {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    let b = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr);
-    match format {
-        LogFormat::Json => b.json().init(),
-        LogFormat::Text => b.init(),
-    }
-}
-
-async fn health(addr: String, service: String, timeout: f64) -> ExitCode {
+async fn health(check: lfd_service::health_check::HealthCheck) -> ExitCode {
     use tonic_health::pb::health_check_response::ServingStatus;
-    use tonic_health::pb::{HealthCheckRequest, health_client::HealthClient};
-    let url = if addr.contains("://") {
-        addr
-    } else {
-        format!("http://{addr}")
-    };
-    let t = Duration::from_secs_f64(timeout.max(0.1));
-    let check = async {
-        let ch = tonic::transport::Endpoint::from_shared(url.clone())?
-            .connect_timeout(t)
-            .connect()
-            .await?;
-        let r = HealthClient::new(ch)
-            .check(HealthCheckRequest { service })
-            .await?;
-        Ok::<_, Box<dyn std::error::Error>>(r.into_inner().status)
-    };
-    match tokio::time::timeout(t, check).await {
-        Ok(Ok(s)) if s == ServingStatus::Serving as i32 => {
+    match check.run().await {
+        Ok(ServingStatus::Serving) => {
             println!("SERVING");
             ExitCode::SUCCESS
         }
-        Ok(Ok(s)) => {
-            println!(
-                "{}",
-                ServingStatus::try_from(s)
-                    .map(|s| s.as_str_name())
-                    .unwrap_or("UNKNOWN")
-            );
+        Ok(s) => {
+            println!("{}", s.as_str_name());
             ExitCode::FAILURE
         }
-        Ok(Err(e)) => {
-            eprintln!("lfd-server health: {url}: {e}");
-            ExitCode::FAILURE
-        }
-        Err(_) => {
-            eprintln!("lfd-server health: {url}: no answer within {timeout} s");
+        Err(e) => {
+            eprintln!("lfd-server health: {e}");
             ExitCode::FAILURE
         }
     }
@@ -161,11 +143,38 @@ async fn main() -> ExitCode {
         addr,
         service,
         timeout,
+        tls_ca,
+        tls_domain,
+        tls_client_cert,
+        tls_client_key,
     }) = cli.command
     {
-        return health(addr, service, timeout).await;
+        return health(lfd_service::health_check::HealthCheck {
+            addr,
+            service,
+            timeout: Duration::from_secs_f64(timeout.max(0.1)),
+            tls_ca,
+            tls_domain,
+            tls_client: tls_client_cert.zip(tls_client_key),
+        })
+        .await;
     }
-    init_logs(cli.log_format);
+    let telemetry = match lfd_service::telemetry::init(
+        matches!(cli.log_format, LogFormat::Json),
+        cli.otlp_endpoint.as_deref(),
+    ) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("lfd-server: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let code = run(cli).await;
+    telemetry.shutdown();
+    code
+}
+
+async fn run(cli: Cli) -> ExitCode {
     let mut limits = Limits {
         max_message_bytes: cli.max_message_bytes,
         max_upload_samples: cli.max_upload_samples,
@@ -179,6 +188,7 @@ async fn main() -> ExitCode {
         listen: cli.listen,
         limits,
         health_interval: Duration::from_secs_f64(cli.health_interval.max(0.05)),
+        metrics_listen: cli.metrics_listen,
         auth: None,
         tls: match lfd_service::tls::TlsFiles::from_options(
             cli.tls_cert.clone(),

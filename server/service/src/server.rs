@@ -12,6 +12,9 @@ use tokio::sync::oneshot;
 use tokio::task::JoinHandle;
 
 use crate::grpc::SkillServiceImpl;
+use crate::metrics::Metrics;
+use crate::observed_store::ObservedStore;
+use crate::rpc_layer::RpcLayer;
 use crate::{Engine, Limits};
 
 /// Default `--listen` address.
@@ -32,6 +35,8 @@ pub struct ServerConfig {
     pub auth: Option<Arc<crate::auth::AuthConfig>>,
     /// TLS (and mutual TLS) files; `None` = plaintext.
     pub tls: Option<crate::tls::TlsFiles>,
+    /// Address of the Prometheus `/metrics` endpoint; `None` = no metrics.
+    pub metrics_listen: Option<SocketAddr>,
 }
 
 impl Default for ServerConfig {
@@ -42,6 +47,7 @@ impl Default for ServerConfig {
             health_interval: Duration::from_secs(5),
             auth: None,
             tls: None,
+            metrics_listen: None,
         }
     }
 }
@@ -108,6 +114,7 @@ async fn open_postgres(url: &str) -> Result<Arc<dyn SkillStore>, ServeError> {
 #[derive(Debug)]
 pub struct ServerHandle {
     addr: SocketAddr,
+    metrics_addr: Option<SocketAddr>,
     shutdown: Option<oneshot::Sender<()>>,
     task: JoinHandle<Result<(), ServeError>>,
 }
@@ -120,6 +127,10 @@ impl ServerHandle {
     /// `http://ADDR`, for clients.
     pub fn url(&self) -> String {
         format!("http://{}", self.addr)
+    }
+    /// The bound address of the `/metrics` endpoint, if metrics are on.
+    pub fn metrics_addr(&self) -> Option<SocketAddr> {
+        self.metrics_addr
     }
     /// Stops accepting, lets in-flight requests finish, and waits.
     pub async fn shutdown(mut self) -> Result<(), ServeError> {
@@ -156,12 +167,21 @@ pub async fn spawn(
         addr: config.listen,
         source,
     })?;
+    let metrics_listener = bind_metrics(&config).await?;
+    let metrics_addr = metrics_listener.as_ref().and_then(|l| l.local_addr().ok());
     let (tx, rx) = oneshot::channel::<()>();
-    let task = tokio::spawn(serve_listener(listener, config, store, async move {
-        let _ = rx.await;
-    }));
+    let task = tokio::spawn(serve_bound(
+        listener,
+        metrics_listener,
+        config,
+        store,
+        async move {
+            let _ = rx.await;
+        },
+    ));
     Ok(ServerHandle {
         addr,
+        metrics_addr,
         shutdown: Some(tx),
         task,
     })
@@ -183,6 +203,17 @@ pub async fn serve(
     serve_listener(listener, config, store, shutdown).await
 }
 
+/// Binds `config.metrics_listen`, if set.
+async fn bind_metrics(config: &ServerConfig) -> Result<Option<TcpListener>, ServeError> {
+    let Some(addr) = config.metrics_listen else {
+        return Ok(None);
+    };
+    TcpListener::bind(addr)
+        .await
+        .map(Some)
+        .map_err(|source| ServeError::Bind { addr, source })
+}
+
 /// Serves on an already bound listener (see [`serve`]).
 pub async fn serve_listener(
     listener: TcpListener,
@@ -190,7 +221,20 @@ pub async fn serve_listener(
     store: Arc<dyn SkillStore>,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServeError> {
+    let metrics_listener = bind_metrics(&config).await?;
+    serve_bound(listener, metrics_listener, config, store, shutdown).await
+}
+
+async fn serve_bound(
+    listener: TcpListener,
+    metrics_listener: Option<TcpListener>,
+    config: ServerConfig,
+    store: Arc<dyn SkillStore>,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<(), ServeError> {
     let addr = listener.local_addr().ok();
+    let metrics = metrics_listener.as_ref().map(|_| Arc::new(Metrics::new()));
+    let store = ObservedStore::wrap(store, metrics.clone());
     let engine = Engine::new(store.clone(), config.limits.clone());
     let max = config.limits.max_message_bytes;
     let skills = SkillServiceServer::new(SkillServiceImpl::new(engine))
@@ -206,7 +250,14 @@ pub async fn serve_listener(
 
     // Health: SERVING while the store answers pings, NOT_SERVING otherwise.
     // The first status is set before the first request can arrive.
-    async fn set_status(reporter: &tonic_health::server::HealthReporter, ok: bool) {
+    async fn set_status(
+        reporter: &tonic_health::server::HealthReporter,
+        metrics: Option<&Metrics>,
+        ok: bool,
+    ) {
+        if let Some(m) = metrics {
+            m.health_serving.set(i64::from(ok));
+        }
         let status = if ok {
             tonic_health::ServingStatus::Serving
         } else {
@@ -223,12 +274,16 @@ pub async fn serve_listener(
         }
     }
     let mut last = store.ping().await.is_ok();
-    set_status(&reporter, last).await;
+    set_status(&reporter, metrics.as_deref(), last).await;
     let (stop_health, mut health_stopped) = oneshot::channel::<()>();
     let interval = config.health_interval;
     let drain_reporter = reporter.clone();
+    let drain_metrics = metrics.clone();
     let shutdown = async move {
         shutdown.await;
+        if let Some(m) = &drain_metrics {
+            m.health_serving.set(0);
+        }
         // Tell load balancers to stop sending while in-flight requests finish.
         drain_reporter
             .set_service_status("", tonic_health::ServingStatus::NotServing)
@@ -241,6 +296,7 @@ pub async fn serve_listener(
             .await;
         tracing::info!("draining in-flight requests");
     };
+    let health_metrics = metrics.clone();
     let health_task = tokio::spawn(async move {
         loop {
             tokio::select! {
@@ -249,7 +305,7 @@ pub async fn serve_listener(
             }
             let ok = store.ping().await.is_ok();
             if ok != last {
-                set_status(&reporter, ok).await;
+                set_status(&reporter, health_metrics.as_deref(), ok).await;
                 last = ok;
             }
         }
@@ -265,18 +321,41 @@ pub async fn serve_listener(
             .tls_config(tls)
             .map_err(|e| ServeError::Tls(format!("TLS configuration rejected: {e}")))?;
     }
-    // Bearer-token authentication (a no-op layer when no tokens are configured).
-    let mut builder = builder.layer(crate::auth::AuthLayer::new(config.auth.clone()));
+    // Outermost: every call is observed, refused ones included. Then
+    // bearer-token authentication (a no-op layer when no tokens are configured).
+    let mut builder = builder
+        .layer(RpcLayer::new(metrics.clone()))
+        .layer(crate::auth::AuthLayer::new(config.auth.clone()));
     let router = builder
         .add_service(health)
         .add_service(reflection)
         .add_service(skills);
+    let (stop_metrics, metrics_stopped) = oneshot::channel::<()>();
+    let metrics_task = match (metrics_listener, &metrics) {
+        (Some(l), Some(m)) => {
+            if let Ok(a) = l.local_addr() {
+                tracing::info!(metrics_addr = %a, "metrics at http://{a}/metrics");
+            }
+            Some(tokio::spawn(crate::metrics_http::serve(
+                l,
+                m.clone(),
+                async move {
+                    let _ = metrics_stopped.await;
+                },
+            )))
+        }
+        _ => None,
+    };
     if let Some(a) = addr {
         tracing::info!(addr = %a, "lfd-server listening");
     }
     let result = router
         .serve_with_incoming_shutdown(incoming, shutdown)
         .await;
+    let _ = stop_metrics.send(());
+    if let Some(t) = metrics_task {
+        let _ = t.await;
+    }
     let _ = stop_health.send(());
     let _ = health_task.await;
     tracing::info!("lfd-server stopped");

@@ -104,3 +104,112 @@ async fn tls_serves_and_mtls_rejects_clients_without_a_certificate() {
         .unwrap();
     drop((tls_only, mtls));
 }
+
+/// Runs `lfd-server health` against `addr` with `args` (and `env`); (exit
+/// code, stdout + stderr).
+fn health_command(
+    addr: std::net::SocketAddr,
+    args: &[&str],
+    env: &[(&str, &std::path::Path)],
+) -> (i32, String) {
+    let mut cmd = std::process::Command::new(crate::common::server_binary());
+    cmd.args(["health", "--timeout", "5", "--addr", &addr.to_string()])
+        .args(args);
+    for (k, v) in env {
+        cmd.env(k, v);
+    }
+    let out = cmd.output().expect("run lfd-server health");
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    (out.status.code().unwrap_or(-1), text)
+}
+
+#[test]
+fn health_command_speaks_tls_and_mtls() {
+    let dir = tempfile::tempdir().unwrap();
+    let pki = test_pki();
+    let other = test_pki();
+    let file = |name: &str, text: &str| {
+        let p = dir.path().join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    };
+    let (cert, key) = (file("server.pem", &pki.server.0), file("server.key", &pki.server.1));
+    let ca = file("ca.pem", &pki.ca);
+    let wrong_ca = file("other-ca.pem", &other.ca);
+    let (ccert, ckey) = (file("client.pem", &pki.client.0), file("client.key", &pki.client.1));
+    let p = |p: &std::path::PathBuf| p.to_str().unwrap().to_string();
+
+    // TLS server.
+    let tls = crate::common::Spawned::start(
+        &dir.path().join("a.redb"),
+        &["--tls-cert", &p(&cert), "--tls-key", &p(&key)],
+    );
+    let (code, out) = health_command(tls.addr, &["--tls-ca", &p(&ca)], &[]);
+    assert_eq!((code, out.trim()), (0, "SERVING"), "{out}");
+    // The container form: the CA from the environment, the name checked is localhost.
+    let (code, out) = health_command(
+        tls.addr,
+        &["--tls-domain", "localhost"],
+        &[("LFD_HEALTH_TLS_CA", ca.as_path())],
+    );
+    assert_eq!(code, 0, "{out}");
+    // Plaintext to a TLS server, a wrong CA, a name not in the certificate: all fail.
+    let (code, out) = health_command(tls.addr, &[], &[]);
+    assert_ne!(code, 0, "plaintext health check of a TLS server passed: {out}");
+    let (code, out) = health_command(tls.addr, &["--tls-ca", &p(&wrong_ca)], &[]);
+    assert_ne!(code, 0, "{out}");
+    assert!(out.contains("certificate") || out.contains("UnknownIssuer"), "{out}");
+    let (code, out) = health_command(
+        tls.addr,
+        &["--tls-ca", &p(&ca), "--tls-domain", "db.example"],
+        &[],
+    );
+    assert_ne!(code, 0, "{out}");
+
+    // Mutual TLS server: the client certificate is required.
+    let mtls = crate::common::Spawned::start(
+        &dir.path().join("b.redb"),
+        &[
+            "--tls-cert",
+            &p(&cert),
+            "--tls-key",
+            &p(&key),
+            "--tls-client-ca",
+            &p(&ca),
+        ],
+    );
+    let (code, out) = health_command(mtls.addr, &["--tls-ca", &p(&ca)], &[]);
+    assert_ne!(code, 0, "mTLS server answered a client without a certificate: {out}");
+    let (code, out) = health_command(
+        mtls.addr,
+        &[
+            "--tls-ca",
+            &p(&ca),
+            "--tls-client-cert",
+            &p(&ccert),
+            "--tls-client-key",
+            &p(&ckey),
+        ],
+        &[],
+    );
+    assert_eq!((code, out.trim()), (0, "SERVING"), "{out}");
+    // A client certificate from another CA is refused.
+    let (oc, ok) = (file("oc.pem", &other.client.0), file("ok.key", &other.client.1));
+    let (code, out) = health_command(
+        mtls.addr,
+        &[
+            "--tls-ca",
+            &p(&ca),
+            "--tls-client-cert",
+            &p(&oc),
+            "--tls-client-key",
+            &p(&ok),
+        ],
+        &[],
+    );
+    assert_ne!(code, 0, "{out}");
+}

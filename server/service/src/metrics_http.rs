@@ -1,0 +1,83 @@
+//! The `--metrics-listen` endpoint: plain HTTP/1.1, `GET /metrics` in the
+//! Prometheus text format, `GET /` a one-line pointer, anything else 404.
+//! Separate from the gRPC port so that it can stay on a private interface.
+use std::convert::Infallible;
+use std::future::Future;
+use std::sync::Arc;
+
+use http_body_util::Full;
+use hyper::body::Bytes;
+use hyper_util::rt::TokioIo;
+use tokio::net::TcpListener;
+
+use crate::metrics::Metrics;
+
+/// The content type of the Prometheus text format.
+pub const CONTENT_TYPE: &str = "text/plain; version=0.0.4; charset=utf-8";
+
+fn respond(metrics: &Metrics, req: &http::Request<hyper::body::Incoming>) -> http::Response<Full<Bytes>> {
+    let reply = |status: http::StatusCode, ctype: &str, body: String| {
+        http::Response::builder()
+            .status(status)
+            .header(http::header::CONTENT_TYPE, ctype)
+            .body(Full::new(Bytes::from(body)))
+            .expect("valid response")
+    };
+    let text = "text/plain; charset=utf-8";
+    match (req.method(), req.uri().path()) {
+        (&http::Method::GET | &http::Method::HEAD, "/metrics") => {
+            reply(http::StatusCode::OK, CONTENT_TYPE, metrics.render())
+        }
+        (&http::Method::GET, "/") => reply(
+            http::StatusCode::OK,
+            text,
+            "lfd-server metrics: GET /metrics\n".into(),
+        ),
+        (_, "/metrics") => reply(
+            http::StatusCode::METHOD_NOT_ALLOWED,
+            text,
+            "only GET /metrics\n".into(),
+        ),
+        _ => reply(
+            http::StatusCode::NOT_FOUND,
+            text,
+            "not found; metrics are at /metrics\n".into(),
+        ),
+    }
+}
+
+/// Serves `metrics` on `listener` until `shutdown` completes.
+pub async fn serve(
+    listener: TcpListener,
+    metrics: Arc<Metrics>,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) {
+    tokio::pin!(shutdown);
+    loop {
+        let stream = tokio::select! {
+            _ = &mut shutdown => break,
+            accepted = listener.accept() => match accepted {
+                Ok((s, _)) => s,
+                Err(e) => {
+                    tracing::warn!(error = %e, "metrics listener: accept failed");
+                    tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+                    continue;
+                }
+            },
+        };
+        let metrics = metrics.clone();
+        tokio::spawn(async move {
+            let service = hyper::service::service_fn(move |req| {
+                let resp = respond(&metrics, &req);
+                async move { Ok::<_, Infallible>(resp) }
+            });
+            let conn = hyper::server::conn::http1::Builder::new()
+                .timer(hyper_util::rt::TokioTimer::new())
+                .header_read_timeout(std::time::Duration::from_secs(10))
+                .serve_connection(TokioIo::new(stream), service);
+            if let Err(e) = conn.await {
+                tracing::debug!(error = %e, "metrics connection ended");
+            }
+        });
+    }
+}
