@@ -12,6 +12,8 @@ APT=(
   python3-geometry-msgs python3-actionlib python3-roslib python3-rosgraph
   # PostgreSQL server (fleet store end-to-end tests)
   postgresql
+  # metrics end-to-end test: a real Prometheus scrapes the server; promtool lints /metrics
+  prometheus
   # containers (image build and smoke test)
   podman runc containernetworking-plugins iptables catatonit mmdebstrap docker-compose
   # C++ client (clients/cpp: CMake against Debian's gRPC and protobuf)

@@ -341,6 +341,10 @@ pub struct Spawned {
 impl Spawned {
     /// Starts `lfd-server --store STORE` and waits until it listens.
     pub fn start(store: &Path, extra: &[&str]) -> Self {
+        Self::start_with_env(store, extra, &[])
+    }
+    /// [`Spawned::start`] with extra environment variables.
+    pub fn start_with_env(store: &Path, extra: &[&str], env: &[(&str, &str)]) -> Self {
         let mut child = Command::new(server_binary())
             .args([
                 "--listen",
@@ -354,6 +358,7 @@ impl Spawned {
             .arg(store)
             .args(extra)
             .env("RUST_LOG", "info")
+            .envs(env.iter().copied())
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
             .spawn()

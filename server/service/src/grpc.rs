@@ -9,6 +9,7 @@ use lfd_proto::v1 as pb;
 use lfd_proto::v1::skill_service_server::SkillService;
 use tokio::sync::mpsc;
 use tonic::{Code, Request, Response, Status, Streaming};
+use tracing::Instrument;
 
 use crate::EngineError;
 use crate::convert;
@@ -215,29 +216,33 @@ impl SkillService for SkillServiceImpl {
         let engine = self.engine.clone();
         let mut tracker = convert::ProgressTracker::new(&config);
         let ptx = tx.clone();
-        tokio::spawn(async move {
-            let progress = move |p: TrainProgress| {
-                let msg = pb::TrainSkillResponse {
-                    event: Some(pb::train_skill_response::Event::Progress(
-                        tracker.message(&p),
-                    )),
+        tokio::spawn(
+            async move {
+                let progress = move |p: TrainProgress| {
+                    let msg = pb::TrainSkillResponse {
+                        event: Some(pb::train_skill_response::Event::Progress(
+                            tracker.message(&p),
+                        )),
+                    };
+                    // Progress is advisory: drop it rather than block training.
+                    let _ = ptx.try_send(Ok(msg));
                 };
-                // Progress is advisory: drop it rather than block training.
-                let _ = ptx.try_send(Ok(msg));
-            };
-            let out = engine
-                .train_skill(&r.name, opt(&r.etag), config, progress, cancel)
-                .await;
-            let last = out.map(|o| pb::TrainSkillResponse {
-                event: Some(pb::train_skill_response::Event::Skill(
-                    convert::skill_to_pb(&o.record, true),
-                )),
-            });
-            let _ = tx.send(last.map_err(status_of)).await;
-            // Drop every sender so the stream ends after the final skill.
-            watcher.abort();
-            drop(tx);
-        });
+                let out = engine
+                    .train_skill(&r.name, opt(&r.etag), config, progress, cancel)
+                    .await;
+                let last = out.map(|o| pb::TrainSkillResponse {
+                    event: Some(pb::train_skill_response::Event::Skill(
+                        convert::skill_to_pb(&o.record, true),
+                    )),
+                });
+                let _ = tx.send(last.map_err(status_of)).await;
+                // Drop every sender so the stream ends after the final skill.
+                watcher.abort();
+                drop(tx);
+            }
+            // The training belongs to this call's span (traces, log lines).
+            .instrument(tracing::Span::current()),
+        );
         // Errors found before training starts become the call's status.
         let first = rx.recv().await;
         let first = match first {

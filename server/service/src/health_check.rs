@@ -97,7 +97,9 @@ impl HealthCheck {
                 })
                 .await
                 .map_err(|s| format!("{}: {}", s.code(), s.message()))
-                .map(|r| ServingStatus::try_from(r.into_inner().status).unwrap_or(ServingStatus::Unknown))
+                .map(|r| {
+                    ServingStatus::try_from(r.into_inner().status).unwrap_or(ServingStatus::Unknown)
+                })
         };
         match tokio::time::timeout(self.timeout, ask).await {
             Ok(r) => r.map_err(|e| format!("{url}: {e}")),

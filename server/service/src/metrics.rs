@@ -33,11 +33,13 @@ const TRAIN_BUCKETS: &[f64] = &[
     0.01, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0, 60.0, 300.0, 900.0, 1800.0,
 ];
 /// EM-iteration buckets of one training (all candidates together).
-const EM_BUCKETS: &[f64] = &[5.0, 10.0, 25.0, 50.0, 100.0, 250.0, 500.0, 1000.0, 2500.0, 5000.0];
+const EM_BUCKETS: &[f64] = &[
+    5.0, 10.0, 25.0, 50.0, 100.0, 250.0, 500.0, 1000.0, 2500.0, 5000.0,
+];
 /// Store-operation buckets, seconds (50 µs … 10 s).
 const STORE_BUCKETS: &[f64] = &[
-    0.00005, 0.0001, 0.00025, 0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5,
-    1.0, 2.5, 10.0,
+    0.00005, 0.0001, 0.00025, 0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0,
+    2.5, 10.0,
 ];
 
 /// The metric handles of one RPC method, resolved once.
@@ -59,7 +61,12 @@ impl RpcMetrics {
         self.handling.observe(elapsed.as_secs_f64());
         let [service, method, kind] = &self.labels;
         self.handled
-            .with_label_values(&[service.as_str(), method.as_str(), kind.as_str(), code_name(code)])
+            .with_label_values(&[
+                service.as_str(),
+                method.as_str(),
+                kind.as_str(),
+                code_name(code),
+            ])
             .inc();
     }
 }
@@ -256,6 +263,89 @@ impl Metrics {
     }
 }
 
+/// Keeps a gauge one higher while alive (a training queued or running).
+#[derive(Debug)]
+pub struct GaugeGuard(Option<IntGauge>);
+
+impl GaugeGuard {
+    /// Raises `gauge` (if any) until the guard is dropped.
+    pub fn raise(gauge: Option<&IntGauge>) -> Self {
+        if let Some(g) = gauge {
+            g.inc();
+        }
+        Self(gauge.cloned())
+    }
+}
+
+impl Drop for GaugeGuard {
+    fn drop(&mut self) {
+        if let Some(g) = &self.0 {
+            g.dec();
+        }
+    }
+}
+
+impl Metrics {
+    /// Records a planned reproduction: its planning time, and its outcome
+    /// with the first failure reason of [`failure_reason`].
+    pub fn reproduction(&self, verification: &lfd_plan::Verification, planning_seconds: f64) {
+        self.planning_duration.observe(planning_seconds);
+        let (outcome, reason) = if verification.success {
+            ("success", "none")
+        } else {
+            (
+                "failed",
+                failure_reason(verification.reason.as_deref(), verification.min_clearance),
+            )
+        };
+        self.reproductions
+            .with_label_values(&[outcome, reason])
+            .inc();
+    }
+
+    /// Records a finished training: `Ok((fit seconds, EM iterations))` or
+    /// the error it failed with.
+    pub fn training(&self, outcome: Result<(f64, usize), &crate::EngineError>) {
+        let label = match outcome {
+            Ok((seconds, iterations)) => {
+                self.training_duration.observe(seconds);
+                self.training_em_iterations.observe(iterations as f64);
+                "ok"
+            }
+            Err(crate::EngineError::Cancelled(_) | crate::EngineError::DeadlineExceeded(_)) => {
+                "cancelled"
+            }
+            Err(_) => "error",
+        };
+        self.trainings.with_label_values(&[label]).inc();
+    }
+}
+
+/// Why a reproduction failed, as a label from a closed set: the first of
+/// `goal_in_obstacle`, `start_in_obstacle`, `collision`, `margin`,
+/// `goal_not_reached`, `non_finite` that the verification reports, else
+/// `other`.
+pub fn failure_reason(reason: Option<&str>, min_clearance: f64) -> &'static str {
+    let text = reason.unwrap_or("");
+    const KINDS: &[(&str, &str)] = &[
+        ("goal is inside", "goal_in_obstacle"),
+        ("start is inside", "start_in_obstacle"),
+        ("collision with", "collision"),
+        ("margin not kept", "margin"),
+        ("goal not reached", "goal_not_reached"),
+        ("non-finite", "non_finite"),
+    ];
+    KINDS
+        .iter()
+        .find(|(needle, _)| text.contains(needle))
+        .map(|(_, label)| *label)
+        .unwrap_or(if min_clearance < 0.0 {
+            "collision"
+        } else {
+            "other"
+        })
+}
+
 impl Default for Metrics {
     fn default() -> Self {
         Self::new()
@@ -283,5 +373,54 @@ pub fn code_name(code: tonic::Code) -> &'static str {
         Unavailable => "UNAVAILABLE",
         DataLoss => "DATA_LOSS",
         Unauthenticated => "UNAUTHENTICATED",
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn failure_reasons_are_a_closed_set_first_match_wins() {
+        let r = |t: &str, c: f64| failure_reason(Some(t), c);
+        assert_eq!(
+            r(
+                "collision with obstacle o1: ...; goal is inside obstacle o2 ...",
+                -0.1
+            ),
+            "goal_in_obstacle"
+        );
+        assert_eq!(r("margin not kept to obstacle o1", 0.0), "margin");
+        assert_eq!(
+            r("goal not reached: the path ended", 0.1),
+            "goal_not_reached"
+        );
+        assert_eq!(r("something new", -0.01), "collision");
+        assert_eq!(r("something new", 0.01), "other");
+    }
+
+    #[test]
+    fn renders_what_was_recorded() {
+        let m = Metrics::new();
+        m.rpc("/lfd.v1.SkillService/Reproduce")
+            .finish(tonic::Code::NotFound, Duration::from_millis(3));
+        m.rpc("/no.Such/Method").start();
+        m.reproductions
+            .with_label_values(&["failed", failure_reason(Some("goal not reached"), 0.1)])
+            .inc();
+        m.planning_duration.observe(0.002);
+        let text = m.render();
+        assert!(text.contains(
+            "grpc_server_handled_total{grpc_code=\"NOT_FOUND\",grpc_method=\"Reproduce\",grpc_service=\"lfd.v1.SkillService\",grpc_type=\"unary\"} 1"
+        ));
+        assert!(text.contains(
+            "grpc_server_started_total{grpc_method=\"unknown\",grpc_service=\"unknown\",grpc_type=\"unknown\"} 1"
+        ));
+        assert!(
+            text.contains(
+                "lfd_reproductions_total{outcome=\"failed\",reason=\"goal_not_reached\"} 1"
+            )
+        );
+        assert!(text.contains("lfd_planning_duration_seconds_count 1"));
     }
 }

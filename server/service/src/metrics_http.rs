@@ -15,7 +15,10 @@ use crate::metrics::Metrics;
 /// The content type of the Prometheus text format.
 pub const CONTENT_TYPE: &str = "text/plain; version=0.0.4; charset=utf-8";
 
-fn respond(metrics: &Metrics, req: &http::Request<hyper::body::Incoming>) -> http::Response<Full<Bytes>> {
+fn respond(
+    metrics: &Metrics,
+    req: &http::Request<hyper::body::Incoming>,
+) -> http::Response<Full<Bytes>> {
     let reply = |status: http::StatusCode, ctype: &str, body: String| {
         http::Response::builder()
             .status(status)

@@ -44,7 +44,8 @@ impl ObservedStore {
         let span = if traced {
             tracing::info_span!(
                 "store",
-                otel.name = op,
+                otel.name = span_name(op),
+                store.operation = op,
                 otel.status_code = tracing::field::Empty
             )
         } else {
@@ -70,6 +71,20 @@ impl ObservedStore {
     }
 }
 
+/// The exported name of the span of operation `op` (`store.get`, …).
+fn span_name(op: &'static str) -> &'static str {
+    match op {
+        "create" => "store.create",
+        "get" => "store.get",
+        "list" => "store.list",
+        "revisions" => "store.revisions",
+        "put" => "store.put",
+        "delete" => "store.delete",
+        "head" => "store.head",
+        _ => "store",
+    }
+}
+
 /// The `kind` label of a store error.
 pub fn error_kind(e: &StoreError) -> &'static str {
     match e {
@@ -85,10 +100,12 @@ pub fn error_kind(e: &StoreError) -> &'static str {
 #[async_trait]
 impl SkillStore for ObservedStore {
     async fn create(&self, record: SkillRecord) -> Result<SkillRecord, StoreError> {
-        self.observe("create", true, self.inner.create(record)).await
+        self.observe("create", true, self.inner.create(record))
+            .await
     }
     async fn get(&self, id: &str, revision: Option<u64>) -> Result<SkillRecord, StoreError> {
-        self.observe("get", true, self.inner.get(id, revision)).await
+        self.observe("get", true, self.inner.get(id, revision))
+            .await
     }
     async fn list(
         &self,
@@ -104,8 +121,12 @@ impl SkillStore for ObservedStore {
         page_size: usize,
         page_token: Option<&str>,
     ) -> Result<Page<SkillRecord>, StoreError> {
-        self.observe("revisions", true, self.inner.revisions(id, page_size, page_token))
-            .await
+        self.observe(
+            "revisions",
+            true,
+            self.inner.revisions(id, page_size, page_token),
+        )
+        .await
     }
     async fn put(
         &self,

@@ -235,7 +235,7 @@ async fn serve_bound(
     let addr = listener.local_addr().ok();
     let metrics = metrics_listener.as_ref().map(|_| Arc::new(Metrics::new()));
     let store = ObservedStore::wrap(store, metrics.clone());
-    let engine = Engine::new(store.clone(), config.limits.clone());
+    let engine = Engine::with_metrics(store.clone(), config.limits.clone(), metrics.clone());
     let max = config.limits.max_message_bytes;
     let skills = SkillServiceServer::new(SkillServiceImpl::new(engine))
         .max_decoding_message_size(max)

@@ -19,8 +19,8 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use rustls::client::danger::{HandshakeSignatureValid, ServerCertVerified, ServerCertVerifier};
 use rustls::client::WebPkiServerVerifier;
+use rustls::client::danger::{HandshakeSignatureValid, ServerCertVerified, ServerCertVerifier};
 use rustls::pki_types::pem::PemObject;
 use rustls::pki_types::{CertificateDer, PrivateKeyDer, ServerName, UnixTime};
 use rustls::{CertificateError, DigitallySignedStruct, RootCertStore, SignatureScheme};
@@ -227,7 +227,12 @@ pub fn connector(p: &TlsParams) -> Result<tokio_postgres_rustls::MakeRustlsConne
 fn certs(path: &Path) -> Result<Vec<CertificateDer<'static>>, StoreError> {
     let certs = CertificateDer::pem_file_iter(path)
         .and_then(|i| i.collect::<Result<Vec<_>, _>>())
-        .map_err(|e| bad(format!("cannot read certificates from {}: {e}", path.display())))?;
+        .map_err(|e| {
+            bad(format!(
+                "cannot read certificates from {}: {e}",
+                path.display()
+            ))
+        })?;
     if certs.is_empty() {
         return Err(bad(format!("no PEM certificate in {}", path.display())));
     }
@@ -235,8 +240,12 @@ fn certs(path: &Path) -> Result<Vec<CertificateDer<'static>>, StoreError> {
 }
 
 fn key(path: &Path) -> Result<PrivateKeyDer<'static>, StoreError> {
-    PrivateKeyDer::from_pem_file(path)
-        .map_err(|e| bad(format!("cannot read a PEM private key from {}: {e}", path.display())))
+    PrivateKeyDer::from_pem_file(path).map_err(|e| {
+        bad(format!(
+            "cannot read a PEM private key from {}: {e}",
+            path.display()
+        ))
+    })
 }
 
 fn roots(p: &TlsParams) -> Result<RootCertStore, StoreError> {
@@ -246,13 +255,17 @@ fn roots(p: &TlsParams) -> Result<RootCertStore, StoreError> {
             let found = rustls_native_certs::load_native_certs();
             let (added, _) = store.add_parsable_certificates(found.certs);
             if added == 0 {
-                return Err(bad("sslrootcert=system: no trusted roots found on this system".into()));
+                return Err(bad(
+                    "sslrootcert=system: no trusted roots found on this system".into(),
+                ));
             }
             return Ok(store);
         }
         Some(f) => PathBuf::from(f),
         None => {
-            let home = std::env::var_os("HOME").map(PathBuf::from).unwrap_or_default();
+            let home = std::env::var_os("HOME")
+                .map(PathBuf::from)
+                .unwrap_or_default();
             let f = home.join(".postgresql/root.crt");
             if !f.exists() {
                 return Err(bad(format!(
@@ -366,16 +379,18 @@ mod tests {
         assert_eq!(p.mode, Mode::VerifyFull);
         assert_eq!(p.root_cert.as_deref(), Some("/tmp/ca.pem"));
         let (rest, p) = split("postgres://u@h/db?sslmode=require").unwrap();
-        assert_eq!((rest.as_str(), p.mode), ("postgres://u@h/db", Mode::Require));
+        assert_eq!(
+            (rest.as_str(), p.mode),
+            ("postgres://u@h/db", Mode::Require)
+        );
         assert_eq!(split("postgres://u@h/db").unwrap().1, TlsParams::default());
     }
 
     #[test]
     fn splits_key_value_form() {
-        let (rest, p) = split(
-            "host=db user=lfd sslmode = verify-ca sslrootcert='/a b/c\\'a.pem' dbname=lfd",
-        )
-        .unwrap();
+        let (rest, p) =
+            split("host=db user=lfd sslmode = verify-ca sslrootcert='/a b/c\\'a.pem' dbname=lfd")
+                .unwrap();
         assert_eq!(rest, "host=db user=lfd dbname=lfd");
         assert_eq!(p.mode, Mode::VerifyCa);
         assert_eq!(p.root_cert.as_deref(), Some("/a b/c'a.pem"));

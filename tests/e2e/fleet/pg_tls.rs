@@ -57,7 +57,11 @@ async fn postgres_over_tls_verify_full_works_and_a_wrong_ca_is_refused() {
     let other_ca = write(files.path(), "other-ca.pem", &test_pki().ca);
 
     // verify-full: chain to our CA and the name `localhost`.
-    let full = url(&pg, "localhost", &format!("sslmode=verify-full&sslrootcert={ca}"));
+    let full = url(
+        &pg,
+        "localhost",
+        &format!("sslmode=verify-full&sslrootcert={ca}"),
+    );
     ping(&full).await.unwrap();
 
     // A CA that did not sign the server's certificate: refused.
@@ -98,7 +102,10 @@ async fn postgres_over_tls_verify_full_works_and_a_wrong_ca_is_refused() {
     ))
     .await
     .unwrap_err();
-    assert!(e.contains("certificate") || e.contains("UnknownIssuer"), "{e}");
+    assert!(
+        e.contains("certificate") || e.contains("UnknownIssuer"),
+        "{e}"
+    );
     ping(&url(&pg, "127.0.0.1", "sslmode=require"))
         .await
         .unwrap();

@@ -137,10 +137,16 @@ fn health_command_speaks_tls_and_mtls() {
         std::fs::write(&p, text).unwrap();
         p
     };
-    let (cert, key) = (file("server.pem", &pki.server.0), file("server.key", &pki.server.1));
+    let (cert, key) = (
+        file("server.pem", &pki.server.0),
+        file("server.key", &pki.server.1),
+    );
     let ca = file("ca.pem", &pki.ca);
     let wrong_ca = file("other-ca.pem", &other.ca);
-    let (ccert, ckey) = (file("client.pem", &pki.client.0), file("client.key", &pki.client.1));
+    let (ccert, ckey) = (
+        file("client.pem", &pki.client.0),
+        file("client.key", &pki.client.1),
+    );
     let p = |p: &std::path::PathBuf| p.to_str().unwrap().to_string();
 
     // TLS server.
@@ -159,10 +165,16 @@ fn health_command_speaks_tls_and_mtls() {
     assert_eq!(code, 0, "{out}");
     // Plaintext to a TLS server, a wrong CA, a name not in the certificate: all fail.
     let (code, out) = health_command(tls.addr, &[], &[]);
-    assert_ne!(code, 0, "plaintext health check of a TLS server passed: {out}");
+    assert_ne!(
+        code, 0,
+        "plaintext health check of a TLS server passed: {out}"
+    );
     let (code, out) = health_command(tls.addr, &["--tls-ca", &p(&wrong_ca)], &[]);
     assert_ne!(code, 0, "{out}");
-    assert!(out.contains("certificate") || out.contains("UnknownIssuer"), "{out}");
+    assert!(
+        out.contains("certificate") || out.contains("UnknownIssuer"),
+        "{out}"
+    );
     let (code, out) = health_command(
         tls.addr,
         &["--tls-ca", &p(&ca), "--tls-domain", "db.example"],
@@ -183,7 +195,10 @@ fn health_command_speaks_tls_and_mtls() {
         ],
     );
     let (code, out) = health_command(mtls.addr, &["--tls-ca", &p(&ca)], &[]);
-    assert_ne!(code, 0, "mTLS server answered a client without a certificate: {out}");
+    assert_ne!(
+        code, 0,
+        "mTLS server answered a client without a certificate: {out}"
+    );
     let (code, out) = health_command(
         mtls.addr,
         &[
@@ -198,7 +213,10 @@ fn health_command_speaks_tls_and_mtls() {
     );
     assert_eq!((code, out.trim()), (0, "SERVING"), "{out}");
     // A client certificate from another CA is refused.
-    let (oc, ok) = (file("oc.pem", &other.client.0), file("ok.key", &other.client.1));
+    let (oc, ok) = (
+        file("oc.pem", &other.client.0),
+        file("ok.key", &other.client.1),
+    );
     let (code, out) = health_command(
         mtls.addr,
         &[

@@ -23,7 +23,11 @@ struct Prometheus {
 
 impl Prometheus {
     fn start(target: SocketAddr) -> Option<Self> {
-        if Command::new("prometheus").arg("--version").output().is_err() {
+        if Command::new("prometheus")
+            .arg("--version")
+            .output()
+            .is_err()
+        {
             println!("skipped: prometheus not installed");
             return None;
         }
@@ -39,7 +43,10 @@ impl Prometheus {
         let addr: SocketAddr = format!("127.0.0.1:{}", free_port()).parse().unwrap();
         let child = Command::new("prometheus")
             .arg(format!("--config.file={}", config.display()))
-            .arg(format!("--storage.tsdb.path={}", dir.path().join("data").display()))
+            .arg(format!(
+                "--storage.tsdb.path={}",
+                dir.path().join("data").display()
+            ))
             .arg(format!("--web.listen-address={addr}"))
             .arg("--storage.tsdb.retention.time=1h")
             .stdout(Stdio::null())
@@ -53,7 +60,10 @@ impl Prometheus {
         };
         let t0 = Instant::now();
         while !matches!(http_get(addr, "/-/ready"), Ok((200, _))) {
-            assert!(t0.elapsed() < Duration::from_secs(30), "prometheus not ready");
+            assert!(
+                t0.elapsed() < Duration::from_secs(30),
+                "prometheus not ready"
+            );
             std::thread::sleep(Duration::from_millis(100));
         }
         Some(p)
@@ -157,6 +167,29 @@ async fn prometheus_scrapes_request_counters_and_histograms_that_move() {
             .await
             .unwrap();
     }
+    // A goal inside an obstacle: planned, verified, reported as failed.
+    let end = sc.demos[0].last().unwrap();
+    let failing = pb::ReproduceRequest {
+        obstacles: vec![pb::Obstacle {
+            id: "on-goal".into(),
+            shape: Some(pb::obstacle::Shape::Sphere(pb::Sphere {
+                center: end[1..].to_vec(),
+                radius: 0.03,
+            })),
+        }],
+        ..reproduce_request("skills/prom", &sc)
+    };
+    let v = c
+        .reproduce(failing)
+        .await
+        .unwrap()
+        .into_inner()
+        .verification
+        .unwrap();
+    assert!(
+        !v.success,
+        "a goal inside an obstacle must fail verification"
+    );
     let e = c
         .get_skill(pb::GetSkillRequest {
             name: "skills/missing".into(),
@@ -166,13 +199,13 @@ async fn prometheus_scrapes_request_counters_and_histograms_that_move() {
         .unwrap_err();
     assert_eq!(e.code(), tonic::Code::NotFound);
 
-    prom.wait_for(&rpc("Reproduce", "OK"), 3.0);
+    prom.wait_for(&rpc("Reproduce", "OK"), 4.0);
     prom.wait_for(&rpc("GetSkill", "NOT_FOUND"), 1.0);
     prom.wait_for(&rpc("TrainSkill", "OK"), 1.0);
     prom.wait_for(&rpc("UploadDemonstrations", "OK"), 1.0);
     prom.wait_for(
         "grpc_server_handling_seconds_count{grpc_method=\"Reproduce\"}",
-        3.0,
+        4.0,
     );
     let sum = prom
         .value("grpc_server_handling_seconds_sum{grpc_method=\"Reproduce\"}")
@@ -185,12 +218,28 @@ async fn prometheus_scrapes_request_counters_and_histograms_that_move() {
     let fast = prom
         .value("grpc_server_handling_seconds_bucket{grpc_method=\"Reproduce\",le=\"0.001\"}")
         .unwrap();
-    assert_eq!(inf, 3.0);
+    assert_eq!(inf, 4.0);
     assert!(fast <= inf);
     prom.wait_for(
         "grpc_server_started_total{grpc_method=\"Reproduce\",grpc_type=\"unary\"}",
+        4.0,
+    );
+    // The engine's own figures.
+    prom.wait_for(
+        "lfd_reproductions_total{outcome=\"success\",reason=\"none\"}",
         3.0,
     );
+    prom.wait_for(
+        "lfd_reproductions_total{outcome=\"failed\",reason=\"goal_in_obstacle\"}",
+        1.0,
+    );
+    prom.wait_for("lfd_planning_duration_seconds_count", 4.0);
+    prom.wait_for("lfd_trainings_total{outcome=\"ok\"}", 1.0);
+    prom.wait_for("lfd_training_duration_seconds_count", 1.0);
+    prom.wait_for("lfd_trainings_running", 0.0);
+    prom.wait_for("lfd_trainings_queued", 0.0);
+    let iterations = prom.value("lfd_training_em_iterations_sum").unwrap();
+    assert!(iterations >= 1.0, "EM iterations {iterations}");
     prom.wait_for(
         "lfd_store_operation_duration_seconds_count{operation=\"create\"}",
         1.0,

@@ -12,8 +12,8 @@
 //!
 //! Files: [`types`] (requests and answers), [`cancel`] (cancellation),
 //! `skills` (create, read, list, delete, rollback, aliases), `upload`,
-//! `train`, `reproduce` (with the model cache) and `validate` (checks of
-//! request parameters).
+//! `train`, `reproduce` (with the model cache), `validate` (checks of
+//! request parameters) and `observe` (the spans of a training's phases).
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
@@ -24,6 +24,7 @@ use crate::EngineError;
 use crate::names::SkillName;
 
 mod cancel;
+mod observe;
 mod reproduce;
 mod skills;
 mod train;
@@ -44,6 +45,8 @@ pub(crate) struct Inner {
     pub(crate) train_slots: Arc<Semaphore>,
     pub(crate) plan_slots: Arc<Semaphore>,
     pub(crate) cache: ModelCache,
+    /// Training and reproduction metrics (None = not recorded).
+    pub(crate) metrics: Option<Arc<crate::metrics::Metrics>>,
 }
 
 /// The skill engine. Cheap to clone (shared state).
@@ -63,6 +66,15 @@ impl std::fmt::Debug for Engine {
 impl Engine {
     /// An engine over `store` with `limits`.
     pub fn new(store: Arc<dyn SkillStore>, limits: Limits) -> Self {
+        Self::with_metrics(store, limits, None)
+    }
+
+    /// [`Engine::new`], recording training and reproduction figures into `metrics`.
+    pub fn with_metrics(
+        store: Arc<dyn SkillStore>,
+        limits: Limits,
+        metrics: Option<Arc<crate::metrics::Metrics>>,
+    ) -> Self {
         let train = limits.max_concurrent_training.max(1);
         let plan = limits.max_concurrent_reproduce.max(1);
         Self {
@@ -72,6 +84,7 @@ impl Engine {
                 train_slots: Arc::new(Semaphore::new(train)),
                 plan_slots: Arc::new(Semaphore::new(plan)),
                 cache: Mutex::new(HashMap::new()),
+                metrics,
             }),
         }
     }

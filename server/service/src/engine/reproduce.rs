@@ -59,8 +59,14 @@ impl Engine {
             .await
             .map_err(|e| EngineError::Internal(e.to_string()))?;
         let started = Instant::now();
+        let planning = tracing::info_span!(
+            "planning",
+            obstacles = params.obstacles.len(),
+            steps = params.steps
+        );
         let result = tokio::task::spawn_blocking(move || {
             let _permit = permit;
+            let _entered = planning.enter();
             std::panic::catch_unwind(AssertUnwindSafe(|| lfd_plan::reproduce(&model, &params)))
         })
         .await
@@ -75,6 +81,9 @@ impl Engine {
                 )));
             }
         };
+        if let Some(m) = &self.inner.metrics {
+            m.reproduction(&reproduction.verification, reproduce_seconds);
+        }
         let arm = match arm_request {
             Some((robot, obstacles)) => Some(
                 crate::robot::whole_arm_check(

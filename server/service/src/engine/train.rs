@@ -7,9 +7,11 @@ use std::time::{Duration, Instant};
 use lfd_learn::{Demonstration, TrainConfig, TrainEvent};
 
 use super::cancel::{CancelUnwind, panic_message};
+use super::observe::TrainSpans;
 use super::validate::validate_train_config;
 use super::{CancelToken, Engine, TrainOutcome, TrainProgress, stale};
 use crate::EngineError;
+use crate::metrics::GaugeGuard;
 use crate::names;
 
 impl Engine {
@@ -39,7 +41,9 @@ impl Engine {
             )));
         }
         validate_train_config(&config, &record)?;
+        let metrics = self.inner.metrics.clone();
         // Wait for a training slot, watching the cancellation.
+        let queued = GaugeGuard::raise(metrics.as_ref().map(|m| &m.trainings_queued));
         let permit = loop {
             cancel.check()?;
             tokio::select! {
@@ -49,6 +53,9 @@ impl Engine {
                 _ = tokio::time::sleep(Duration::from_millis(25)) => {}
             }
         };
+        drop(queued);
+        let running = GaugeGuard::raise(metrics.as_ref().map(|m| &m.trainings_running));
+        let parent = tracing::Span::current();
         let demos: Vec<Demonstration> = record
             .demonstrations
             .iter()
@@ -59,10 +66,13 @@ impl Engine {
         let progress2 = progress.clone();
         let cfg = config.clone();
         let started = Instant::now();
-        let result = tokio::task::spawn_blocking(move || {
+        let fitted = tokio::task::spawn_blocking(move || {
             let _permit = permit;
-            std::panic::catch_unwind(AssertUnwindSafe(|| {
+            let _running = running;
+            let mut spans = TrainSpans::start(parent);
+            let r = std::panic::catch_unwind(AssertUnwindSafe(|| {
                 let mut cb = |ev: TrainEvent| {
+                    spans.on(&ev);
                     if token.check().is_err() {
                         std::panic::resume_unwind(Box::new(CancelUnwind));
                     }
@@ -71,11 +81,14 @@ impl Engine {
                     }
                 };
                 lfd_learn::train(&demos, &cfg, &mut cb)
-            }))
+            }));
+            (r, spans.em_iterations)
         })
         .await
         .map_err(|e| EngineError::Internal(format!("training task failed: {e}")))?;
         let train_seconds = started.elapsed().as_secs_f64();
+        let (result, em_iterations) = fitted;
+        let out: Result<TrainOutcome, EngineError> = async {
         let model = match result {
             Ok(r) => r?,
             Err(p) if p.is::<CancelUnwind>() => {
@@ -103,9 +116,23 @@ impl Engine {
             )),
             e => e.into(),
         })?;
+        tracing::info!(
+            skill = %stored.id,
+            revision = stored.revision,
+            components = stored.model.as_ref().map(|m| m.report.components),
+            seconds = train_seconds,
+            em_iterations,
+            "skill trained"
+        );
         Ok(TrainOutcome {
             record: stored,
             train_seconds,
         })
+        }
+        .await;
+        if let Some(m) = &metrics {
+            m.training(out.as_ref().map(|o| (o.train_seconds, em_iterations)));
+        }
+        out
     }
 }
