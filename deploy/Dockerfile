@@ -66,9 +66,12 @@ ENV LFD_LISTEN=0.0.0.0:50051 \
 VOLUME ["/var/lib/lfd"]
 WORKDIR /var/lib/lfd
 USER 10001:10001
-EXPOSE 50051
+# gRPC; Prometheus metrics when LFD_METRICS_LISTEN=0.0.0.0:9464 is set
+EXPOSE 50051 9464
 # gRPC health (grpc.health.v1) on the address the server listens on; 0.0.0.0 means
-# "this host" when dialled. (podman keeps HEALTHCHECK only with --format docker.)
+# "this host" when dialled. With TLS on (LFD_TLS_CERT/LFD_TLS_KEY), set
+# LFD_HEALTH_TLS_CA (and for mTLS LFD_HEALTH_TLS_CLIENT_CERT/_KEY): the same command
+# then checks over TLS. (podman keeps HEALTHCHECK only with --format docker.)
 HEALTHCHECK --interval=10s --timeout=3s --start-period=5s --retries=3 \
   CMD ["/bin/sh", "-c", "exec /usr/local/bin/lfd-server health --addr \"$LFD_LISTEN\""]
 # lfd-server runs as PID 1 and shuts down cleanly on SIGTERM (and SIGINT).

@@ -28,9 +28,13 @@ services:
     environment:
       LFD_LISTEN: 0.0.0.0:50051
       LFD_STORE: /var/lib/lfd/skills.redb
+      # Prometheus text format at http://HOST:9464/metrics
+      LFD_METRICS_LISTEN: 0.0.0.0:9464
+      # traces: add LFD_OTLP_ENDPOINT: http://COLLECTOR:4317 (OTLP/gRPC)
       RUST_LOG: ${RUST_LOG:-info}
     ports:
       - "127.0.0.1:${LFD_PORT:-50051}:50051"
+      - "127.0.0.1:${LFD_METRICS_PORT:-9464}:9464"
     volumes:
       - lfd-data:/var/lib/lfd
 
@@ -87,10 +91,13 @@ services:
     profiles: [fleet]
     environment: &fleet-env
       LFD_LISTEN: 0.0.0.0:50051
+      # for a database with TLS add ?sslmode=verify-full&sslrootcert=/path/ca.pem
       LFD_STORE: postgres://lfd:${LFD_PG_PASSWORD:-lfd-change-me}@postgres:5432/lfd
+      LFD_METRICS_LISTEN: 0.0.0.0:9464
       RUST_LOG: ${RUST_LOG:-info}
     ports:
       - "127.0.0.1:${LFD_FLEET_PORT_1:-50061}:50051"
+      - "127.0.0.1:${LFD_FLEET_METRICS_PORT_1:-9465}:9464"
     depends_on:
       postgres:
         condition: service_healthy
@@ -101,6 +108,7 @@ services:
     environment: *fleet-env
     ports:
       - "127.0.0.1:${LFD_FLEET_PORT_2:-50062}:50051"
+      - "127.0.0.1:${LFD_FLEET_METRICS_PORT_2:-9466}:9464"
     depends_on:
       postgres:
         condition: service_healthy

@@ -32,6 +32,11 @@ spec:
       targetPort: grpc
       protocol: TCP
       appProtocol: grpc
+    - name: metrics
+      port: 9464
+      targetPort: metrics
+      protocol: TCP
+      appProtocol: http
 ---
 apiVersion: apps/v1
 kind: Deployment
@@ -53,6 +58,11 @@ spec:
     metadata:
       labels:
         app.kubernetes.io/name: lfd-fleet
+      # for Prometheus' kubernetes_sd "scrape annotated pods" configuration
+      annotations:
+        prometheus.io/scrape: "true"
+        prometheus.io/port: "9464"
+        prometheus.io/path: /metrics
     spec:
       automountServiceAccountToken: false
       terminationGracePeriodSeconds: 15
@@ -74,12 +84,22 @@ spec:
                 secretKeyRef:
                   name: lfd-postgres
                   key: url
+            - name: LFD_METRICS_LISTEN
+              value: 0.0.0.0:9464
+            # traces: set LFD_OTLP_ENDPOINT to a collector's OTLP/gRPC receiver
+            # (e.g. http://otel-collector.observability:4317)
             - name: RUST_LOG
               value: info
           ports:
             - name: grpc
               containerPort: 50051
               protocol: TCP
+            - name: metrics
+              containerPort: 9464
+              protocol: TCP
+          # Kubernetes' grpc probes speak plaintext. With --tls-cert on, probe with
+          # exec: ["/usr/local/bin/lfd-server", "health", "--addr", "127.0.0.1:50051",
+          #        "--tls-ca", "/tls/ca.pem"]  (plus --tls-client-cert/--tls-client-key for mTLS)
           startupProbe:
             grpc:
               port: 50051

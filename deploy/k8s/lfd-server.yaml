@@ -23,6 +23,11 @@ spec:
       targetPort: grpc
       protocol: TCP
       appProtocol: grpc
+    - name: metrics
+      port: 9464
+      targetPort: metrics
+      protocol: TCP
+      appProtocol: http
 ---
 # Governing (headless) service of the StatefulSet: stable DNS for the pod.
 apiVersion: v1
@@ -57,6 +62,11 @@ spec:
     metadata:
       labels:
         app.kubernetes.io/name: lfd-server
+      # for Prometheus' kubernetes_sd "scrape annotated pods" configuration
+      annotations:
+        prometheus.io/scrape: "true"
+        prometheus.io/port: "9464"
+        prometheus.io/path: /metrics
     spec:
       automountServiceAccountToken: false
       terminationGracePeriodSeconds: 15
@@ -77,11 +87,18 @@ spec:
               value: 0.0.0.0:50051
             - name: LFD_STORE
               value: /var/lib/lfd/skills.redb
+            - name: LFD_METRICS_LISTEN
+              value: 0.0.0.0:9464
+            # traces: set LFD_OTLP_ENDPOINT to a collector's OTLP/gRPC receiver
+            # (e.g. http://otel-collector.observability:4317)
             - name: RUST_LOG
               value: info
           ports:
             - name: grpc
               containerPort: 50051
+              protocol: TCP
+            - name: metrics
+              containerPort: 9464
               protocol: TCP
           # grpc.health.v1 served by lfd-server itself (empty service name = whole server)
           startupProbe:
