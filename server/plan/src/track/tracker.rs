@@ -546,6 +546,12 @@ impl Tracker {
                     Some(reasons.join("; "))
                 },
                 clearances,
+                // Smoothness figures of the executed path are not computed
+                // here (0 = absent, as in the JSON).
+                max_turn: 0.0,
+                peak_acceleration: 0.0,
+                peak_jerk: 0.0,
+                duration_ratio: 0.0,
             },
             predicted_clearance,
             predicted_clearances: predicted,
