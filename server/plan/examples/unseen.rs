@@ -2,7 +2,7 @@
 //! reproduction requirements, for each method side by side:
 //! `cargo run --release -p lfd-plan --example unseen -- [SHAPES_DIR] [N] [SEED]`.
 //!
-//! Skills: the scenario files in `tests/data/` (2-D and 3-D) and, when
+//! Skills: the scenario files in `server/scenario/tests/data/` (2-D and 3-D) and, when
 //! given, every `*.json` in SHAPES_DIR holding `name` and `demonstrations`
 //! (e.g. the LASA handwriting shapes in metres; scaled ×3 to table size,
 //! first 3 demonstrations, K = 7). Scene kinds, in turn: random clutter
@@ -187,7 +187,7 @@ fn main() {
     let n: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(100);
     let seed: u64 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(1);
     let mut skills: Vec<Scenario> = vec![];
-    let data = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data");
+    let data = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenario/tests/data");
     let mut files: Vec<_> = std::fs::read_dir(data)
         .expect("tests/data")
         .filter_map(|e| e.ok())
