@@ -1,4 +1,4 @@
-//! `lfd bench --scenario FILE --json`: the CONTRACTS §4 benchmark figures,
+//! `lfd bench --scenario FILE --json`: the benchmark figures of docs/results.md,
 //! measured in one process.
 //!
 //! - `fit`: the fixed EM workload (X = `[t/T, x, y(, z)]` per demonstration

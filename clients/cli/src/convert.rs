@@ -1,5 +1,5 @@
 //! Conversions between the proto messages, the domain types of `lfd-plan`, and
-//! the JSON documents the CLI prints (CONTRACTS §4).
+//! the JSON documents the CLI prints (docs/results.md).
 //!
 //! The "Reproduction result" JSON is built in exactly one place:
 //! [`reproduction_json`]; the RPC path first turns the proto response into the
@@ -101,7 +101,7 @@ fn num(x: f64) -> Value {
         .unwrap_or(Value::Null)
 }
 
-/// The CONTRACTS §4 "Reproduction result" document. Built in one place,
+/// The reproduction result document (docs/results.md). Built in one place,
 /// `lfd_scenario::reproduction_json`, for every path of the CLI.
 pub fn reproduction_json(r: &Reproduction, train_s: f64, reproduce_s: f64) -> Value {
     lfd_scenario::reproduction_json(r, train_s, reproduce_s)

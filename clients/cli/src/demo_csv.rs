@@ -1,4 +1,4 @@
-//! Demonstration CSV files (CONTRACTS §2): a header row, then one sample per
+//! Demonstration CSV files (docs/demonstrations.md): a header row, then one sample per
 //! row. Task space: `t,x,y` or `t,x,y,z`; joint space (Sawyer):
 //! `t,right_j0,…,right_j6`. Columns are matched by name, in any order.
 //! Every error names the file, the line and (where it applies) the column.

@@ -15,6 +15,13 @@ pub struct InProcServer {
 impl InProcServer {
     /// Starts the server on a fresh temporary store.
     pub async fn start() -> Result<Self> {
+        // Whatever stops it from starting is not the user's input (exit 2).
+        Self::try_start()
+            .await
+            .map_err(|e| crate::exit::ServerFault(format!("{e:#}")).into())
+    }
+
+    async fn try_start() -> Result<Self> {
         let dir = tempfile::tempdir()
             .context("cannot create a temporary directory for the embedded store")?;
         let path = dir.path().join("skills.redb");

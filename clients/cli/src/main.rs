@@ -1,25 +1,30 @@
-//! `lfd`: the command-line client of the skill service (CONTRACTS §4).
+//! `lfd`: the command-line client of the skill service (user guide:
+//! `docs/cli.md`).
 //!
 //! Every command takes the global `--server URL` (default
 //! `http://127.0.0.1:50051`, env `LFD_SERVER`) before or after the
 //! subcommand, and `--json`, with which exactly one JSON document is printed
 //! on stdout (progress and logs go to stderr, and are silenced by `--json`).
 //! Errors go to stderr as `error: ...` (gRPC errors as
-//! `error: <code>: <message>`) with a non-zero exit status.
+//! `error: <code>: <message>`); the exit status says which kind of failure it
+//! was (see [`exit`]).
 #![warn(missing_docs)]
 
 mod bench;
 mod convert;
 mod demo_csv;
+mod exit;
 mod inproc;
 mod plot;
 mod rpc;
 mod scen;
+mod shell;
 mod ui;
 
 use anyhow::{Context, Result, bail};
-use clap::{Args, Parser, Subcommand, ValueEnum};
+use clap::{Args, CommandFactory, Parser, Subcommand, ValueEnum};
 use convert::{reproduction_json, response_to_domain, short_name, skill_json};
+use exit::Exit;
 use lfd_proto::v1 as pb;
 use serde_json::json;
 use std::path::PathBuf;
@@ -32,7 +37,8 @@ pub const DEFAULT_SERVER: &str = "http://127.0.0.1:50051";
 #[command(
     name = "lfd",
     version,
-    about = "Client of the lfd skill service: skills, demonstrations, training, collision-free reproduction, scenarios, benchmarks, plots."
+    about = "Client of the lfd skill service: skills, demonstrations, training, collision-free reproduction, scenarios, benchmarks, plots.",
+    after_help = EXIT_HELP
 )]
 struct Cli {
     /// Server address [default: http://127.0.0.1:50051]
@@ -60,13 +66,36 @@ enum Cmd {
     /// Run scenario files.
     #[command(subcommand)]
     Scenario(ScenarioCmd),
-    /// Benchmark fit, GMR, reproduce and RPC on a scenario (CONTRACTS §4).
+    /// Benchmark fit, GMR, reproduce and RPC on a scenario (the figures are described in docs/results.md).
     Bench(bench::BenchArgs),
     /// Run every scenario in a directory and print the comparison table.
     Eval(EvalArgs),
     /// Draw demonstrations, GMM ellipses, reference, reproduction and obstacles (SVG or PNG).
     Plot(PlotArgs),
+    /// Print a shell completion script: `lfd completions bash > ~/.local/share/bash-completion/completions/lfd`.
+    Completions {
+        /// Shell to complete in.
+        #[arg(value_enum)]
+        shell: clap_complete::Shell,
+    },
+    /// Print the man page (`lfd man | man -l -`), or with --dir write one page per command.
+    Man {
+        /// Write lfd.1, lfd-skill-create.1, ... into this directory (e.g. /usr/local/share/man/man1).
+        #[arg(long, value_name = "DIR")]
+        dir: Option<PathBuf>,
+    },
 }
+
+/// The exit statuses, shown under `lfd --help` (and in docs/cli.md).
+const EXIT_HELP: &str = "Exit status:
+  0  success (also: a failed plan under --allow-failed; any moving-scenario run)
+  1  usage or input error: fix the command, a file, or the request the server refused
+     (INVALID_ARGUMENT, NOT_FOUND, ALREADY_EXISTS, FAILED_PRECONDITION, ...)
+  2  server or connection error: no server at --server, or it failed (UNAVAILABLE, INTERNAL, ...)
+  3  planned, but the plan failed its own verification; the reason is printed on stderr
+     (reproduce, scenario run; --allow-failed exits 0 instead)
+
+Docs: docs/cli.md in the repository.";
 
 #[derive(Subcommand, Debug)]
 enum SkillCmd {
@@ -196,6 +225,9 @@ struct ReproduceArgs {
     /// Confidence scale of the component ellipses, standard deviations.
     #[arg(long, default_value_t = 2.0)]
     confidence: f64,
+    /// Exit 0 even when the plan fails its verification (the result and the reason are printed either way).
+    #[arg(long)]
+    allow_failed: bool,
 }
 
 #[derive(Subcommand, Debug)]
@@ -214,6 +246,9 @@ enum ScenarioCmd {
         /// With --server: keep the created skill instead of deleting it afterwards.
         #[arg(long)]
         keep: bool,
+        /// Exit 0 even when a static scenario's plan fails its verification (moving scenarios always exit 0).
+        #[arg(long)]
+        allow_failed: bool,
     },
 }
 
@@ -278,22 +313,35 @@ fn snake_upper(camel: &str) -> String {
 }
 
 fn main() {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        // --help and --version print and exit 0; usage errors exit 1, not
+        // clap's 2 (which here means a server or connection error).
+        Err(e) => {
+            let _ = e.print();
+            std::process::exit(if e.use_stderr() {
+                Exit::Input.code()
+            } else {
+                Exit::Success.code()
+            });
+        }
+    };
     let rt = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()
         .expect("tokio runtime");
     let code = match rt.block_on(run(cli)) {
-        Ok(()) => 0,
+        Ok(exit) => exit.code(),
         Err(e) => {
             eprintln!("error: {}", describe(&e));
-            1
+            exit::of_error(&e).code()
         }
     };
     std::process::exit(code);
 }
 
-async fn run(cli: Cli) -> Result<()> {
+async fn run(cli: Cli) -> Result<Exit> {
+    let mut exit = Exit::Success;
     let ui = Ui::new(cli.json);
     let server = cli.server.clone();
     let url = || server.clone().unwrap_or_else(|| DEFAULT_SERVER.to_string());
@@ -440,12 +488,15 @@ async fn run(cli: Cli) -> Result<()> {
             } else {
                 print_summary(&repro, repro_s);
             }
+            let v = &repro.verification;
+            exit = exit::of_verification(v.success, v.reason.as_deref(), a.allow_failed);
         }
         Cmd::Scenario(ScenarioCmd::Run {
             file,
             plot,
             method,
             keep,
+            allow_failed,
         }) => {
             let sc = scen::load(&file)?;
             let (repro, timing, model) = match &server {
@@ -472,6 +523,12 @@ async fn run(cli: Cli) -> Result<()> {
                 print_json(&reproduction_json(&repro, timing.0, timing.1));
             } else {
                 print_summary(&repro, timing.1);
+            }
+            // A moving scenario exits 0 whatever happened (its figures tell);
+            // a static plan that failed its verification exits 3.
+            if !sc.is_moving() {
+                let v = &repro.verification;
+                exit = exit::of_verification(v.success, v.reason.as_deref(), allow_failed);
             }
         }
         Cmd::Bench(a) => {
@@ -541,8 +598,19 @@ async fn run(cli: Cli) -> Result<()> {
                 println!("wrote {}", a.out.display());
             }
         }
+        Cmd::Completions { shell } => {
+            shell::completions(&mut Cli::command(), shell, &mut std::io::stdout())?;
+        }
+        Cmd::Man { dir } => {
+            let files = shell::man(Cli::command(), dir.as_deref(), &mut std::io::stdout())?;
+            if cli.json {
+                print_json(&json!({"written": files}));
+            } else if let Some(d) = &dir {
+                println!("wrote {} man pages to {}", files.len(), d.display());
+            }
+        }
     }
-    Ok(())
+    Ok(exit)
 }
 
 fn print_summary(r: &lfd_plan::Reproduction, reproduce_s: f64) {

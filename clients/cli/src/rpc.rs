@@ -9,6 +9,11 @@ use lfd_proto::v1 as pb;
 use pb::skill_service_client::SkillServiceClient;
 use tonic::transport::{Channel, Endpoint};
 
+/// A reply that lacks what the protocol promises: the server's fault (exit 2).
+fn no_reply(what: &str) -> anyhow::Error {
+    crate::exit::ServerFault(what.to_string()).into()
+}
+
 /// A connected client.
 pub type Client = SkillServiceClient<Channel>;
 
@@ -60,7 +65,9 @@ pub async fn create(
             }),
         })
         .await?;
-    r.into_inner().skill.context("server returned no skill")
+    r.into_inner()
+        .skill
+        .ok_or_else(|| no_reply("server returned no skill"))
 }
 
 /// Reads a skill.
@@ -71,7 +78,9 @@ pub async fn get(c: &mut Client, name: &str) -> Result<pb::Skill> {
             revision: 0,
         })
         .await?;
-    r.into_inner().skill.context("server returned no skill")
+    r.into_inner()
+        .skill
+        .ok_or_else(|| no_reply("server returned no skill"))
 }
 
 /// Lists every skill (follows the pages).
@@ -259,7 +268,7 @@ pub async fn train(
         }
     }
     bar.finish_and_clear();
-    skill.context("training stream ended without the trained skill")
+    skill.ok_or_else(|| no_reply("training stream ended without the trained skill"))
 }
 
 /// A human-readable training report table.

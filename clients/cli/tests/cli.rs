@@ -1,4 +1,4 @@
-//! Integration tests of the `lfd` binary (CONTRACTS §4): output discipline,
+//! Integration tests of the `lfd` binary (docs/cli.md): output discipline, exit statuses,
 //! in-process scenario runs, strict input errors, global options.
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -292,4 +292,158 @@ fn skill_lifecycle_over_rpc_with_json_output() {
         "{}",
         stderr(&o)
     );
+}
+
+/// The sweep-0 scenario with a wall across the whole path: every plan fails.
+fn walled_scenario(dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(data("sweep-0.json")).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let demo = v["demonstrations"][0]["samples"]
+        .as_array()
+        .unwrap()
+        .clone();
+    let mid = &demo[demo.len() / 2];
+    v["obstacles"] = serde_json::json!([{"id": "wall", "box": {
+        "center": [mid[1], mid[2]], "half_extents": [0.004, 0.5], "yaw": 0.0}}]);
+    let p = dir.join("walled.json");
+    std::fs::write(&p, v.to_string()).unwrap();
+    p
+}
+
+#[test]
+fn exit_statuses_say_what_failed() {
+    let dir = tempfile::tempdir().unwrap();
+    // 1: usage and input errors.
+    let o = lfd(&["reproduce"]);
+    assert_eq!(o.status.code(), Some(1), "usage: {}", stderr(&o));
+    let o = lfd(&["scenario", "run", "/nonexistent/scenario.json"]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    // 0: help and version.
+    assert_eq!(lfd(&["--help"]).status.code(), Some(0));
+    assert!(String::from_utf8_lossy(&lfd(&["--help"]).stdout).contains("Exit status:"));
+    // 2: no server there.
+    let o = lfd(&["--server", "http://127.0.0.1:1", "skill", "list"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    // 3: planned, verification failed; the reason is on stderr, the figures on stdout.
+    let walled = walled_scenario(dir.path());
+    let o = lfd(&["scenario", "run", walled.to_str().unwrap(), "--json"]);
+    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+    let v = one_json(&o);
+    assert_eq!(v["verification"]["success"], false);
+    let e = stderr(&o);
+    assert!(
+        e.contains("failed its verification") && e.contains("wall"),
+        "{e}"
+    );
+    let o = lfd(&[
+        "scenario",
+        "run",
+        walled.to_str().unwrap(),
+        "--json",
+        "--allow-failed",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert_eq!(one_json(&o)["verification"]["success"], false);
+}
+
+#[test]
+fn reproduce_exit_3_and_a_point_tool_over_rpc() {
+    let srv = test_server();
+    let s = srv.url.as_str();
+    let dir = tempfile::tempdir().unwrap();
+    let o = lfd(&[
+        "scenario",
+        "run",
+        data("sweep-0.json").to_str().unwrap(),
+        "--server",
+        s,
+        "--keep",
+        "--json",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let skills = one_json(&lfd(&["skill", "list", "--server", s, "--json"]));
+    let name = skills["skills"][0]["name"].as_str().unwrap().to_string();
+    let o = lfd(&["skill", "get", &format!("{name}-missing"), "--server", s]);
+    assert_eq!(o.status.code(), Some(1), "NOT_FOUND is an input error");
+
+    let sc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(walled_scenario(dir.path())).unwrap())
+            .unwrap();
+    let wall = dir.path().join("wall.json");
+    std::fs::write(
+        &wall,
+        serde_json::json!({"obstacles": sc["obstacles"]}).to_string(),
+    )
+    .unwrap();
+    let o = lfd(&[
+        "reproduce",
+        &name,
+        "--obstacles",
+        wall.to_str().unwrap(),
+        "--server",
+        s,
+    ]);
+    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).starts_with("FAILED"));
+    assert!(
+        stderr(&o).contains("collision with obstacle wall"),
+        "{}",
+        stderr(&o)
+    );
+    let o = lfd(&[
+        "reproduce",
+        &name,
+        "--obstacles",
+        wall.to_str().unwrap(),
+        "--allow-failed",
+        "--server",
+        s,
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+
+    // A point tool: an explicit 0 is planned as 0, not as the default 4 mm.
+    let obs = dir.path().join("obstacles.json");
+    let orig: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(data("sweep-0.json")).unwrap()).unwrap();
+    std::fs::write(
+        &obs,
+        serde_json::json!({"obstacles": orig["obstacles"]}).to_string(),
+    )
+    .unwrap();
+    let run = |extra: &[&str]| {
+        let mut args = vec!["reproduce", &name, "--obstacles", obs.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        args.extend_from_slice(&["--server", s, "--json"]);
+        let o = lfd(&args);
+        assert_eq!(o.status.code(), Some(0), "{extra:?}: {}", stderr(&o));
+        one_json(&o)
+    };
+    let default = run(&[]);
+    let point = run(&["--tool-radius", "0"]);
+    let explicit = run(&["--tool-radius", "0.004"]);
+    assert_eq!(point["verification"]["success"], true);
+    assert_eq!(default["trajectory"], explicit["trajectory"]);
+    assert_ne!(point["trajectory"], default["trajectory"]);
+}
+
+#[test]
+fn completions_and_man_pages() {
+    for shell in ["bash", "zsh", "fish"] {
+        let o = lfd(&["completions", shell]);
+        assert_eq!(o.status.code(), Some(0), "{shell}");
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            text.contains("reproduce") && text.contains("allow-failed"),
+            "{shell}"
+        );
+    }
+    let o = lfd(&["completions", "tcsh"]);
+    assert_eq!(o.status.code(), Some(1));
+    let o = lfd(&["man"]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains(".SH NAME"));
+    let dir = tempfile::tempdir().unwrap();
+    let o = lfd(&["man", "--dir", dir.path().to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(dir.path().join("lfd-reproduce.1").is_file());
+    assert!(dir.path().join("lfd-scenario-run.1").is_file());
 }
