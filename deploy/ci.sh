@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Container build + smoke test (issue 6). Called by tests/run-all.sh after the Rust
+# Container build + smoke test. Called by tests/run-all.sh after the Rust
 # tests; runs on its own too (`bash deploy/ci.sh`, as root on a Debian bookworm machine).
 #
 #  1. lints: hadolint (Dockerfile), docker-compose config (compose.yaml),

@@ -26,7 +26,7 @@ pub fn data_path(name: &str) -> PathBuf {
         .join(name)
 }
 
-/// A scenario file (CONTRACTS §1), the parts the tests use.
+/// A scenario file (docs/scenario.md), the parts the tests use.
 #[derive(Debug, Clone)]
 pub struct Scenario {
     /// 2 or 3.

@@ -1,4 +1,4 @@
-//! Sawyer end-to-end test (issue 5): a real ROS 1 master (`rosmaster --core`)
+//! Sawyer end-to-end test: a real ROS 1 master (`rosmaster --core`)
 //! on a free loopback port, the fake Sawyer rospy node
 //! (`tests/sawyer/fake_sawyer.py`), an `lfd-server`, a small trained 2-D
 //! table skill, and the `sawyer-bridge` binary in dry-run, stream and action

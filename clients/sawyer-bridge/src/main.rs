@@ -1,7 +1,7 @@
 //! `sawyer-bridge`: asks the skill service for a reproduction, turns it into a
 //! Sawyer joint trajectory (IK with the tool pointing down, velocity- and
 //! acceleration-limited timing, FK tracking check) and prints it (`--dry-run`)
-//! or executes it over ROS 1 (CONTRACTS §5).
+//! or executes it over ROS 1 (user guide: `docs/sawyer.md`).
 #![warn(missing_docs)]
 
 mod msgs;
@@ -27,7 +27,7 @@ pub enum Mode {
     Stream,
 }
 
-/// Command line (CONTRACTS §5).
+/// Command line (`docs/sawyer.md`).
 #[derive(Debug, Parser)]
 #[command(
     name = "sawyer-bridge",

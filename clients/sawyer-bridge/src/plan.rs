@@ -29,7 +29,7 @@ pub struct TrajPoint {
     pub time_from_start: f64,
 }
 
-/// The trajectory as printed by `--dry-run --json` (CONTRACTS §5).
+/// The trajectory as printed by `--dry-run --json` (`docs/sawyer.md`).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct JointTrajectory {
     /// Joint names.

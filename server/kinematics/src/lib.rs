@@ -1,4 +1,4 @@
-//! Robot kinematics on a URDF (issue 5). Pure: parses a URDF string, no I/O.
+//! Robot kinematics on a URDF. Pure: parses a URDF string, no I/O.
 //!
 //! * [`RobotModel`] / [`Chain`]: the URDF tree and a base → tip serial chain,
 //!   forward kinematics ([`Chain::fk`]) and the geometric Jacobian

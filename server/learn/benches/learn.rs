@@ -1,4 +1,4 @@
-//! Benchmarks: the CONTRACTS §4 "fit" workload and GMR at 200 phases.
+//! Benchmarks: the `lfd bench` "fit" workload (docs/results.md) and GMR at 200 phases.
 //! Run: `cargo bench -p lfd-learn`.
 use criterion::{Criterion, criterion_group, criterion_main};
 use lfd_learn::{Demonstration, GmmParams, benchmark_rows};

@@ -155,7 +155,7 @@ impl Demonstration {
         Self::new(id, times, positions)
     }
     /// Rows `[(t - t0) / T, x, y(, z)]`: time normalised by this demonstration's
-    /// own duration, no alignment (the CONTRACTS §4 "fit" benchmark layout).
+    /// own duration, no alignment (the layout of the `lfd bench` "fit" workload).
     pub fn normalised_rows(&self) -> Vec<Vec<f64>> {
         let (t0, dur) = (self.times[0], self.duration());
         (0..self.len())
@@ -224,7 +224,7 @@ pub fn validate_set(demos: &[Demonstration]) -> Result<usize, LearnError> {
 }
 
 /// Rows `[t/T, x, y(, z)]` of every demonstration stacked, no alignment: the
-/// CONTRACTS §4 "fit" benchmark input (see [`Demonstration::normalised_rows`]).
+/// input of the `lfd bench` "fit" workload (see [`Demonstration::normalised_rows`]).
 pub fn benchmark_rows(demos: &[Demonstration]) -> Vec<Vec<f64>> {
     demos.iter().flat_map(|d| d.normalised_rows()).collect()
 }

@@ -293,7 +293,7 @@ pub fn n_parameters(k: usize, d: usize) -> usize {
 
 /// Validated EM parameters (builder, in the style of linfa's `GmmParams`).
 ///
-/// `GmmParams::new(6)` with its defaults is exactly the CONTRACTS §4 "fit"
+/// `GmmParams::new(6)` with its defaults is exactly the `lfd bench` "fit"
 /// benchmark workload: full covariances, ridge 1e-6, k-means++ seeding (then
 /// Lloyd's k-means), stop when the mean log-likelihood per sample gains less
 /// than 1e-3, at most 100 iterations, one restart.

@@ -3,7 +3,8 @@
 //! regression (GMR).
 //!
 //! Equation numbers refer to Ogenyi, Zhou, Ju, Liu, *Adaptive Collision-Free
-//! Reaching Skill Learning from Demonstration* (`shared/paper/`).
+//! Reaching Skill Learning from Demonstration*; `docs/method.md` in the
+//! repository summarises the method with the same numbers.
 //!
 //! This crate is pure: no I/O, no async runtime, deterministic for a given seed.
 #![warn(missing_docs)]

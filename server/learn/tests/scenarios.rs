@@ -1,5 +1,5 @@
 //! Training on the shipped scenario demonstrations (copies of
-//! `shared/scenarios/*.json` in `tests/data/`).
+//! the development scenarios, in `tests/data/`).
 use lfd_learn::{
     AlignConfig, ComponentChoice, Criterion, Demonstration, GmmParams, TrainConfig, TrainedModel,
     align, benchmark_rows, train,

@@ -23,7 +23,7 @@
 //!
 //! `grpc.health.v1.Health` and server reflection stay open. A request without
 //! a valid `authorization: Bearer TOKEN` header fails with UNAUTHENTICATED; a
-//! valid token without the scope fails with PERMISSION_DENIED. Only SHA-256
+//! valid token without the scope fails with permission denied (code 7). Only SHA-256
 //! hashes are kept in memory and they are compared in constant time.
 use std::path::Path;
 use std::sync::Arc;

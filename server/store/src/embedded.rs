@@ -1,4 +1,4 @@
-//! Embedded ACID backend on redb (issue 4): one file, crash-safe.
+//! Embedded ACID backend on redb: one file, crash-safe.
 //!
 //! # Layout
 //!

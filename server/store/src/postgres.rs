@@ -1,4 +1,4 @@
-//! PostgreSQL backend (issue 7): many server replicas on one database.
+//! PostgreSQL backend: many server replicas on one database.
 //!
 //! Same semantics as the embedded store: every write makes a new immutable
 //! revision; a write whose expected etag (or base revision) is stale is refused
