@@ -1,7 +1,8 @@
 //! One end-to-end test binary. Each module owns one area:
-//! `grpc` (service, CLI, Python client), `sawyer` (ROS master + fake Sawyer +
-//! bridge), `fleet` (PostgreSQL, replicas, auth, TLS), `observability`
-//! (Prometheus, OpenTelemetry traces).
+//! `grpc` (service, CLI, Python client), `client` (the Rust client helper),
+//! `sawyer` (ROS master + fake Sawyer + bridge), `fleet` (PostgreSQL,
+//! replicas, auth, TLS), `observability` (Prometheus, OpenTelemetry traces).
+mod client;
 mod common;
 mod fleet;
 mod grpc;
