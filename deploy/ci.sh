@@ -115,9 +115,10 @@ t=$(now)
 BUILD2_S=$(since "$t")
 SIZE_MB=$(podman image inspect --format '{{.Size}}' "$IMAGE" | python3 -c 'import sys; print(f"{int(sys.stdin.read())/1e6:.1f}")')
 log "built: first ${BUILD1_S} s, cached ${BUILD2_S} s, image ${SIZE_MB} MB"
-for want in 'User=10001:10001' 'StopSignal=SIGTERM' 'Healthcheck=true' 'Port=50051/tcp'; do
-  got=$(podman image inspect --format \
-    'User={{.Config.User}} StopSignal={{.Config.StopSignal}} Healthcheck={{if .Config.Healthcheck}}true{{end}} Port={{range $p, $_ := .Config.ExposedPorts}}{{$p}}{{end}}' "$IMAGE")
+# one Port= token per exposed port: the gRPC port and the metrics port
+got=$(podman image inspect --format \
+  'User={{.Config.User}} StopSignal={{.Config.StopSignal}} Healthcheck={{if .Config.Healthcheck}}true{{end}}{{range $p, $_ := .Config.ExposedPorts}} Port={{$p}}{{end}}' "$IMAGE")
+for want in 'User=10001:10001' 'StopSignal=SIGTERM' 'Healthcheck=true' 'Port=50051/tcp' 'Port=9464/tcp'; do
   [[ " $got " == *" $want "* ]] || die "image config lacks $want (has: $got)"
 done
 
