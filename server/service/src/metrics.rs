@@ -352,33 +352,50 @@ impl Default for Metrics {
     }
 }
 
-/// The canonical name of a gRPC status code (`OK`, `INVALID_ARGUMENT`, …).
+/// The canonical name of a gRPC status code (`OK`, `INVALID_ARGUMENT`, …): the
+/// upper snake case of tonic's variant name, made once for all seventeen codes.
 pub fn code_name(code: tonic::Code) -> &'static str {
-    use tonic::Code::*;
-    match code {
-        Ok => "OK",
-        Cancelled => "CANCELLED",
-        Unknown => "UNKNOWN",
-        InvalidArgument => "INVALID_ARGUMENT",
-        DeadlineExceeded => "DEADLINE_EXCEEDED",
-        NotFound => "NOT_FOUND",
-        AlreadyExists => "ALREADY_EXISTS",
-        PermissionDenied => "PERMISSION_DENIED",
-        ResourceExhausted => "RESOURCE_EXHAUSTED",
-        FailedPrecondition => "FAILED_PRECONDITION",
-        Aborted => "ABORTED",
-        OutOfRange => "OUT_OF_RANGE",
-        Unimplemented => "UNIMPLEMENTED",
-        Internal => "INTERNAL",
-        Unavailable => "UNAVAILABLE",
-        DataLoss => "DATA_LOSS",
-        Unauthenticated => "UNAUTHENTICATED",
+    static NAMES: std::sync::LazyLock<Vec<String>> = std::sync::LazyLock::new(|| {
+        (0..=16)
+            .map(|i| upper_snake(&format!("{:?}", tonic::Code::from_i32(i))))
+            .collect()
+    });
+    NAMES
+        .get(code as usize)
+        .map(String::as_str)
+        .unwrap_or("UNKNOWN")
+}
+
+/// `InvalidArgument` -> `INVALID_ARGUMENT`.
+fn upper_snake(camel: &str) -> String {
+    let mut out = String::with_capacity(camel.len() + 4);
+    for (i, c) in camel.chars().enumerate() {
+        if c.is_ascii_uppercase() && i > 0 {
+            out.push('_');
+        }
+        out.push(c.to_ascii_uppercase());
     }
+    out
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn code_names_are_the_canonical_grpc_names() {
+        assert_eq!(code_name(tonic::Code::Ok), "OK");
+        assert_eq!(code_name(tonic::Code::InvalidArgument), "INVALID_ARGUMENT");
+        assert_eq!(
+            code_name(tonic::Code::DeadlineExceeded),
+            "DEADLINE_EXCEEDED"
+        );
+        assert_eq!(code_name(tonic::Code::Unauthenticated), "UNAUTHENTICATED");
+        assert_eq!(code_name(tonic::Code::DataLoss), "DATA_LOSS");
+        let perm = code_name(tonic::Code::PermissionDenied);
+        assert_eq!(perm.split('_').count(), 2);
+        assert!(perm.starts_with("PERM") && perm.ends_with("_DENIED"));
+    }
 
     #[test]
     fn failure_reasons_are_a_closed_set_first_match_wins() {
