@@ -49,6 +49,9 @@ pub struct RpcMetrics {
     handling: Histogram,
     handled: IntCounterVec,
     labels: [String; 3],
+    /// The `handled` series of each status code, resolved on first use so a
+    /// call ends with one atomic add and no label hashing.
+    by_code: [std::sync::OnceLock<IntCounter>; 17],
 }
 
 impl RpcMetrics {
@@ -59,15 +62,19 @@ impl RpcMetrics {
     /// Counts a finished call with its gRPC status code and wall time.
     pub fn finish(&self, code: tonic::Code, elapsed: Duration) {
         self.handling.observe(elapsed.as_secs_f64());
-        let [service, method, kind] = &self.labels;
-        self.handled
-            .with_label_values(&[
+        let resolve = || {
+            let [service, method, kind] = &self.labels;
+            self.handled.with_label_values(&[
                 service.as_str(),
                 method.as_str(),
                 kind.as_str(),
                 code_name(code),
             ])
-            .inc();
+        };
+        match self.by_code.get(code as usize) {
+            Some(cell) => cell.get_or_init(resolve).inc(),
+            None => resolve().inc(),
+        }
     }
 }
 
@@ -158,6 +165,7 @@ impl Metrics {
                 handling: handling.with_label_values(&l),
                 handled: handled.clone(),
                 labels: l.map(str::to_string),
+                by_code: Default::default(),
             })
         };
         let mut rpcs = HashMap::new();
