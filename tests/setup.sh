@@ -18,6 +18,8 @@ APT=(
   podman runc containernetworking-plugins iptables catatonit mmdebstrap docker-compose
   # C++ client (clients/cpp: CMake against Debian's gRPC and protobuf)
   cmake make g++ pkg-config libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc
+  # web inspector end-to-end test: headless Chromium driven through chromedriver
+  chromium chromium-driver
 )
 missing=()
 for p in "${APT[@]}"; do

@@ -1,10 +1,12 @@
 //! One end-to-end test binary. Each module owns one area:
 //! `grpc` (service, CLI, Python client), `client` (the Rust client helper),
 //! `sawyer` (ROS master + fake Sawyer + bridge), `fleet` (PostgreSQL,
-//! replicas, auth, TLS), `observability` (Prometheus, OpenTelemetry traces).
+//! replicas, auth, TLS), `observability` (Prometheus, OpenTelemetry traces),
+//! `web` (the web inspector in headless Chromium).
 mod client;
 mod common;
 mod fleet;
 mod grpc;
 mod observability;
 mod sawyer;
+mod web;

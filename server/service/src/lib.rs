@@ -5,6 +5,7 @@
 //! - [`convert`]: the one place where protobuf meets domain types.
 //! - [`grpc`]: thin tonic handlers and the one error -> status mapping.
 //! - [`server`]: configuration, binding, health, reflection, graceful shutdown.
+//! - [`http`]: the web inspector (`--http`): one embedded page and a JSON API.
 #![warn(missing_docs)]
 
 pub mod auth;
@@ -13,6 +14,7 @@ pub mod engine;
 pub mod error;
 pub mod grpc;
 pub mod health_check;
+pub mod http;
 pub mod metrics;
 pub mod metrics_http;
 pub mod names;

@@ -64,6 +64,10 @@ struct Cli {
     /// (`http://HOST:4317`; off unless given).
     #[arg(long, env = "LFD_OTLP_ENDPOINT")]
     otlp_endpoint: Option<String>,
+    /// Serve the web inspector (page and JSON API) at http://ADDR/ (off
+    /// unless given). Plain HTTP: keep it on loopback or behind a TLS proxy.
+    #[arg(long, env = "LFD_HTTP_LISTEN")]
+    http: Option<SocketAddr>,
     #[command(subcommand)]
     command: Option<Command>,
 }
@@ -189,6 +193,7 @@ async fn run(cli: Cli) -> ExitCode {
         limits,
         health_interval: Duration::from_secs_f64(cli.health_interval.max(0.05)),
         metrics_listen: cli.metrics_listen,
+        http_listen: cli.http,
         auth: None,
         tls: match lfd_service::tls::TlsFiles::from_options(
             cli.tls_cert.clone(),

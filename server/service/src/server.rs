@@ -37,6 +37,9 @@ pub struct ServerConfig {
     pub tls: Option<crate::tls::TlsFiles>,
     /// Address of the Prometheus `/metrics` endpoint; `None` = no metrics.
     pub metrics_listen: Option<SocketAddr>,
+    /// Address of the web inspector (page and JSON API, see [`crate::http`]);
+    /// `None` = off.
+    pub http_listen: Option<SocketAddr>,
 }
 
 impl Default for ServerConfig {
@@ -48,6 +51,7 @@ impl Default for ServerConfig {
             auth: None,
             tls: None,
             metrics_listen: None,
+            http_listen: None,
         }
     }
 }
@@ -115,6 +119,7 @@ async fn open_postgres(url: &str) -> Result<Arc<dyn SkillStore>, ServeError> {
 pub struct ServerHandle {
     addr: SocketAddr,
     metrics_addr: Option<SocketAddr>,
+    http_addr: Option<SocketAddr>,
     shutdown: Option<oneshot::Sender<()>>,
     task: JoinHandle<Result<(), ServeError>>,
 }
@@ -131,6 +136,10 @@ impl ServerHandle {
     /// The bound address of the `/metrics` endpoint, if metrics are on.
     pub fn metrics_addr(&self) -> Option<SocketAddr> {
         self.metrics_addr
+    }
+    /// The bound address of the web inspector, if it is on.
+    pub fn http_addr(&self) -> Option<SocketAddr> {
+        self.http_addr
     }
     /// Stops accepting, lets in-flight requests finish, and waits.
     pub async fn shutdown(mut self) -> Result<(), ServeError> {
@@ -169,10 +178,13 @@ pub async fn spawn(
     })?;
     let metrics_listener = bind_metrics(&config).await?;
     let metrics_addr = metrics_listener.as_ref().and_then(|l| l.local_addr().ok());
+    let http_listener = bind_http(&config).await?;
+    let http_addr = http_listener.as_ref().and_then(|l| l.local_addr().ok());
     let (tx, rx) = oneshot::channel::<()>();
     let task = tokio::spawn(serve_bound(
         listener,
         metrics_listener,
+        http_listener,
         config,
         store,
         async move {
@@ -182,6 +194,7 @@ pub async fn spawn(
     Ok(ServerHandle {
         addr,
         metrics_addr,
+        http_addr,
         shutdown: Some(tx),
         task,
     })
@@ -214,6 +227,17 @@ async fn bind_metrics(config: &ServerConfig) -> Result<Option<TcpListener>, Serv
         .map_err(|source| ServeError::Bind { addr, source })
 }
 
+/// Binds `config.http_listen`, if set.
+async fn bind_http(config: &ServerConfig) -> Result<Option<TcpListener>, ServeError> {
+    let Some(addr) = config.http_listen else {
+        return Ok(None);
+    };
+    TcpListener::bind(addr)
+        .await
+        .map(Some)
+        .map_err(|source| ServeError::Bind { addr, source })
+}
+
 /// Serves on an already bound listener (see [`serve`]).
 pub async fn serve_listener(
     listener: TcpListener,
@@ -222,12 +246,22 @@ pub async fn serve_listener(
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServeError> {
     let metrics_listener = bind_metrics(&config).await?;
-    serve_bound(listener, metrics_listener, config, store, shutdown).await
+    let http_listener = bind_http(&config).await?;
+    serve_bound(
+        listener,
+        metrics_listener,
+        http_listener,
+        config,
+        store,
+        shutdown,
+    )
+    .await
 }
 
 async fn serve_bound(
     listener: TcpListener,
     metrics_listener: Option<TcpListener>,
+    http_listener: Option<TcpListener>,
     config: ServerConfig,
     store: Arc<dyn SkillStore>,
     shutdown: impl Future<Output = ()> + Send + 'static,
@@ -237,6 +271,7 @@ async fn serve_bound(
     let store = ObservedStore::wrap(store, metrics.clone());
     let engine = Engine::with_metrics(store.clone(), config.limits.clone(), metrics.clone());
     let max = config.limits.max_message_bytes;
+    let http_engine = engine.clone();
     let skills = SkillServiceServer::new(SkillServiceImpl::new(engine))
         .max_decoding_message_size(max)
         .max_encoding_message_size(usize::MAX);
@@ -346,12 +381,33 @@ async fn serve_bound(
         }
         _ => None,
     };
+    let (stop_http, http_stopped) = oneshot::channel::<()>();
+    let http_task = http_listener.map(|l| {
+        if let Ok(a) = l.local_addr() {
+            if config.auth.is_some() && !a.ip().is_loopback() {
+                tracing::warn!(http_addr = %a, "the inspector is plain HTTP: bearer tokens sent to it cross the network unencrypted");
+            }
+            tracing::info!(http_addr = %a, "inspector at http://{a}/");
+        }
+        tokio::spawn(crate::http::serve(
+            l,
+            http_engine,
+            config.auth.clone(),
+            async move {
+                let _ = http_stopped.await;
+            },
+        ))
+    });
     if let Some(a) = addr {
         tracing::info!(addr = %a, "lfd-server listening");
     }
     let result = router
         .serve_with_incoming_shutdown(incoming, shutdown)
         .await;
+    let _ = stop_http.send(());
+    if let Some(t) = http_task {
+        let _ = t.await;
+    }
     let _ = stop_metrics.send(());
     if let Some(t) = metrics_task {
         let _ = t.await;
