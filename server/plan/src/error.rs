@@ -20,4 +20,11 @@ pub enum PlanError {
         /// What is wrong and what to change.
         problem: String,
     },
+    /// The planner produced a non-finite number (a numerical failure, not
+    /// an answer): the request is refused rather than answered with it.
+    #[error("the planner produced a non-finite {what}; no trajectory is returned for this request")]
+    NonFinite {
+        /// Which output (e.g. "trajectory position at waypoint 3").
+        what: String,
+    },
 }

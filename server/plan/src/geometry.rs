@@ -88,6 +88,10 @@ macro_rules! dim_geometry {
                         pose(center, *yaw, *orientation),
                         Local::Cuboid(Cuboid::new(Vector::from_fn(|i, _| half_extents[i]))),
                     ),
+                    // A zero-length capsule is the sphere around its end.
+                    Shape::Capsule { a, b, radius } if a == b => {
+                        (translation(a), Local::Ball(Ball::new(*radius)))
+                    }
                     Shape::Capsule { a, b, radius } => {
                         let a3 = V3::from_fn(|i, _| if i < D { a[i] } else { 0.0 });
                         let b3 = V3::from_fn(|i, _| if i < D { b[i] } else { 0.0 });

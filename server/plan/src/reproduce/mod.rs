@@ -47,7 +47,10 @@ pub(crate) mod tests;
 
 pub use answer::{ObstacleClearance, Reproduction, Verification, Waypoint};
 pub use baselines::{classic_attraction, classic_repulsion, follow_displacement};
-pub use request::{MAX_STEPS, Method, ReproduceParams, Tuning, validate_params};
+pub use request::{
+    MAX_CONFIDENCE, MAX_MARGIN, MAX_STEPS, MAX_TOOL_RADIUS, Method, ReproduceParams, Tuning,
+    validate_params,
+};
 pub use smoothness::{Smoothness, TURN_CHORD, path_smoothness};
 pub use verify::verify_path;
 
@@ -124,11 +127,38 @@ pub fn reproduce_with(
             })
             .collect()
     };
-    Ok(Reproduction {
+    let out = Reproduction {
         trajectory: wp(&traj, &times),
         reference: wp(&p.reference, &ref_times),
         verification,
-    })
+    };
+    check_finite(&out)?;
+    Ok(out)
+}
+
+/// The final check of every answer: a non-finite time, position, velocity
+/// or acceleration is an error, never part of an answer. Bounded inputs
+/// never produce one (the debug assertion says so in tests).
+fn check_finite(r: &Reproduction) -> Result<(), PlanError> {
+    for (which, path) in [("trajectory", &r.trajectory), ("reference", &r.reference)] {
+        for (i, w) in path.iter().enumerate() {
+            let bad = [
+                ("time", std::slice::from_ref(&w.t)),
+                ("position", &w.position[..]),
+                ("velocity", &w.velocity[..]),
+                ("acceleration", &w.acceleration[..]),
+            ]
+            .into_iter()
+            .find(|(_, v)| v.iter().any(|x| !x.is_finite()));
+            if let Some((field, _)) = bad {
+                debug_assert!(false, "non-finite {which} {field} at waypoint {i}");
+                return Err(PlanError::NonFinite {
+                    what: format!("{which} {field} at waypoint {i}"),
+                });
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The component adjustment of [`Method::Adaptive`] alone (sec. 4.3): the

@@ -1,6 +1,7 @@
 //! The request: what to plan ([`ReproduceParams`], [`Method`]), the planner
 //! constants ([`Tuning`]) and the validation of both against the model.
 
+use crate::obstacle::MAX_COORDINATE;
 use crate::{Obstacle, PlanError};
 use lfd_learn::TrainedModel;
 use serde::{Deserialize, Serialize};
@@ -166,6 +167,15 @@ impl Default for Tuning {
 /// Largest number of waypoints accepted.
 pub const MAX_STEPS: usize = 100_000;
 
+/// Largest accepted tool radius, metres.
+pub const MAX_TOOL_RADIUS: f64 = 1.0;
+
+/// Largest accepted margin, metres.
+pub const MAX_MARGIN: f64 = 1.0;
+
+/// Largest accepted ellipse confidence scale, standard deviations.
+pub const MAX_CONFIDENCE: f64 = 10.0;
+
 fn check_point(name: &'static str, v: &Option<Vec<f64>>, dim: usize) -> Result<(), PlanError> {
     if let Some(v) = v {
         if v.len() != dim {
@@ -181,6 +191,15 @@ fn check_point(name: &'static str, v: &Option<Vec<f64>>, dim: usize) -> Result<(
             return Err(PlanError::InvalidParameter {
                 name,
                 problem: "all coordinates must be finite numbers".into(),
+            });
+        }
+        if let Some(i) = v.iter().position(|x| x.abs() > MAX_COORDINATE) {
+            return Err(PlanError::InvalidParameter {
+                name,
+                problem: format!(
+                    "coordinate {i} is {}, beyond the accepted range ±{MAX_COORDINATE} m",
+                    v[i]
+                ),
             });
         }
     }
@@ -204,29 +223,32 @@ pub fn validate_params(model: &TrainedModel, params: &ReproduceParams) -> Result
             problem: format!("must be between 2 and {MAX_STEPS}, got {}", params.steps),
         });
     }
-    if !(params.tool_radius.is_finite() && params.tool_radius >= 0.0) {
+    if !(params.tool_radius.is_finite() && (0.0..=MAX_TOOL_RADIUS).contains(&params.tool_radius)) {
         return Err(PlanError::InvalidParameter {
             name: "tool_radius",
             problem: format!(
-                "must be a finite number ≥ 0 (metres), got {}",
+                "must be a finite number in [0, {MAX_TOOL_RADIUS}] (metres), got {}",
                 params.tool_radius
             ),
         });
     }
-    if !(params.margin.is_finite() && params.margin >= 0.0) {
+    if !(params.margin.is_finite() && (0.0..=MAX_MARGIN).contains(&params.margin)) {
         return Err(PlanError::InvalidParameter {
             name: "margin",
             problem: format!(
-                "must be a finite number ≥ 0 (metres), got {}",
+                "must be a finite number in [0, {MAX_MARGIN}] (metres), got {}",
                 params.margin
             ),
         });
     }
-    if !(params.confidence.is_finite() && params.confidence > 0.0) {
+    if !(params.confidence.is_finite()
+        && params.confidence > 0.0
+        && params.confidence <= MAX_CONFIDENCE)
+    {
         return Err(PlanError::InvalidParameter {
             name: "confidence",
             problem: format!(
-                "must be a finite number > 0 (standard deviations), got {}",
+                "must be a finite number in (0, {MAX_CONFIDENCE}] (standard deviations), got {}",
                 params.confidence
             ),
         });
