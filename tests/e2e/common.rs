@@ -312,14 +312,17 @@ pub fn server_binary() -> PathBuf {
     let profile_dir = exe.parent().and_then(Path::parent).unwrap().to_path_buf();
     let bin = profile_dir.join("lfd-server");
     // Build (or confirm up to date) once per test run, so that a stale
-    // binary is never tested; LFD_E2E_NO_BUILD=1 skips this.
+    // binary is never tested; LFD_E2E_NO_BUILD=1 skips this. The whole
+    // workspace's binaries, as the test suite's own build step makes them:
+    // `-p lfd-service` alone would unify dependency features differently
+    // and rebuild them.
     static BUILT: std::sync::Once = std::sync::Once::new();
     BUILT.call_once(|| {
         if std::env::var_os("LFD_E2E_NO_BUILD").is_some() && bin.exists() {
             return;
         }
         let status = Command::new(env!("CARGO"))
-            .args(["build", "-p", "lfd-service", "--bin", "lfd-server"])
+            .args(["build", "--workspace", "--bins"])
             .current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap())
             .status()
             .expect("cargo build lfd-server");
