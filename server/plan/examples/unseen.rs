@@ -17,8 +17,14 @@ use nalgebra::{UnitQuaternion, Vector3};
 use std::f64::consts::PI;
 
 /// One method on one scene: success, false claim, reversal, turn excess (°),
-/// peak-acceleration ratio, RMS deviation (m), time (s), duration ratio.
-type Row = (bool, bool, bool, f64, f64, f64, f64, f64);
+/// peak-acceleration ratio, RMS deviation (m), wall time of the first run (s),
+/// duration ratio, fastest of [`REPEATS`] runs (s).
+type Row = (bool, bool, bool, f64, f64, f64, f64, f64, f64);
+
+/// Each reproduce is timed this many times; the fastest run estimates the
+/// in-process time on a machine shared with other work (the first run's
+/// wall time also counts the time other processes ran).
+const REPEATS: usize = 5;
 
 struct Lcg(u64);
 impl Lcg {
@@ -327,6 +333,13 @@ fn main() {
             let t0 = std::time::Instant::now();
             let r: Reproduction = lfd_plan::reproduce_with(model, &q, &tuning).expect("reproduce");
             let dt = t0.elapsed().as_secs_f64();
+            let mut fastest = dt;
+            for _ in 1..REPEATS {
+                let t0 = std::time::Instant::now();
+                let again = lfd_plan::reproduce_with(model, &q, &tuning).expect("reproduce");
+                fastest = fastest.min(t0.elapsed().as_secs_f64());
+                assert_eq!(again.trajectory, r.trajectory, "reproduce is deterministic");
+            }
             let path: Vec<Vec<f64>> = r.trajectory.iter().map(|w| w.position.clone()).collect();
             let t: Vec<f64> = r.trajectory.iter().map(|w| w.t).collect();
             let sm = path_smoothness(&t, &path);
@@ -391,6 +404,7 @@ fn main() {
                 v.rms_deviation,
                 dt,
                 v.duration_ratio,
+                fastest,
             ));
         }
     }
@@ -399,9 +413,9 @@ fn main() {
         skills.len()
     );
     println!(
-        "| method | success | false claims | reversals | turn excess p95 (°) | peak-accel ratio median | RMS dev median (mm) | duration ratio median / max | time median (ms) |"
+        "| method | success | false claims | reversals | turn excess p95 (°) | peak-accel ratio median | RMS dev median (mm) | duration ratio median / max | time median (ms) | fastest of 5 median / p95 (ms) |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
     for (mi, (_, name)) in METHODS.iter().enumerate() {
         let r = &rows[mi];
         let succ = r.iter().filter(|x| x.0).count();
@@ -412,16 +426,19 @@ fn main() {
         let mut rms: Vec<f64> = r.iter().map(|x| x.5).collect();
         let mut tm: Vec<f64> = r.iter().map(|x| x.6).collect();
         let mut du: Vec<f64> = r.iter().map(|x| x.7).collect();
+        let mut cp: Vec<f64> = r.iter().map(|x| x.8).collect();
         let dmax = du.iter().copied().fold(0.0, f64::max);
         println!(
-            "| {name} | {succ}/{} | {fc} | {rev} | {:.1} | {:.2} | {:.2} | {:.2} / {:.2} | {:.3} |",
+            "| {name} | {succ}/{} | {fc} | {rev} | {:.1} | {:.2} | {:.2} | {:.2} / {:.2} | {:.3} | {:.3} / {:.3} |",
             r.len(),
             pct(&mut ex, 0.95),
             pct(&mut ra, 0.5),
             pct(&mut rms, 0.5) * 1000.0,
             pct(&mut du, 0.5),
             dmax,
-            pct(&mut tm, 0.5) * 1000.0
+            pct(&mut tm, 0.5) * 1000.0,
+            pct(&mut cp, 0.5) * 1000.0,
+            pct(&mut cp, 0.95) * 1000.0
         );
     }
     for f in fails.iter().take(20) {

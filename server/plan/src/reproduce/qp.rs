@@ -91,9 +91,12 @@ pub(crate) struct Constraint {
     pub(crate) beta: f64,
 }
 
-/// Reusable workspace of the dual solver (no allocation once warmed up).
-#[derive(Default)]
+/// The dual solver for one Hessian, with its reusable workspace: the
+/// columns of G = H⁻¹ are computed once, when a constraint first touches
+/// their waypoint, and kept for every later solve (the convex iterations
+/// of the smoothing stage change the constraints, never H).
 pub(crate) struct DualQp {
+    h: BandCholesky,
     /// Column of G per unknown index (slot into `cols`), usize::MAX = not computed.
     slot: Vec<usize>,
     cols: Vec<Vec<f64>>,
@@ -118,11 +121,27 @@ pub(crate) struct QpStatus {
 }
 
 impl DualQp {
-    fn column(&mut self, h: &BandCholesky, p: usize) -> usize {
+    /// A solver for the Hessian factored in `h`.
+    pub(crate) fn new(h: BandCholesky) -> Self {
+        let n = h.len();
+        Self {
+            h,
+            slot: vec![usize::MAX; n],
+            cols: Vec::new(),
+            used: 0,
+            m: Vec::new(),
+            chol: Vec::new(),
+            z: Vec::new(),
+            rhs: Vec::new(),
+            y: Vec::new(),
+        }
+    }
+
+    fn column(&mut self, p: usize) -> usize {
         if self.slot[p] != usize::MAX {
             return self.slot[p];
         }
-        let n = h.len();
+        let n = self.h.len();
         if self.used == self.cols.len() {
             self.cols.push(vec![0.0; n]);
         }
@@ -130,7 +149,7 @@ impl DualQp {
         c.clear();
         c.resize(n, 0.0);
         c[p] = 1.0;
-        h.solve(c);
+        self.h.solve(c);
         self.slot[p] = self.used;
         self.used += 1;
         self.used - 1
@@ -139,22 +158,17 @@ impl DualQp {
     /// Solves the QP; writes the displacements (unknown index × 3) to `e`.
     pub(crate) fn solve(
         &mut self,
-        h: &BandCholesky,
         cons: &[Constraint],
         warm: &[bool],
         e: &mut [V3],
         tol: f64,
     ) -> QpStatus {
-        let n = h.len();
         let m = cons.len();
-        self.slot.clear();
-        self.slot.resize(n, usize::MAX);
-        self.used = 0;
         let mut slots = Vec::with_capacity(m);
         for c in cons {
-            let s0 = self.column(h, c.terms[0].0);
+            let s0 = self.column(c.terms[0].0);
             let s1 = if c.terms[1].1 != 0.0 {
-                self.column(h, c.terms[1].0)
+                self.column(c.terms[1].0)
             } else {
                 usize::MAX
             };
@@ -489,9 +503,9 @@ mod tests {
                     beta,
                 }
             }).collect();
-            let mut qp = DualQp::default();
+            let mut qp = DualQp::new(h);
             let mut e = vec![V3::zeros(); n];
-            let st = qp.solve(&h, &cons, &[], &mut e, 1e-12);
+            let st = qp.solve(&cons, &[], &mut e, 1e-12);
             // random constraints can be infeasible together: then the
             // solver must say so through the violation
             prop_assume!(st.violation <= 1e-7);

@@ -137,7 +137,7 @@ pub(crate) fn smooth_path(
     };
     let mut x = init.to_vec();
     let mut e = vec![V3::zeros(); n - 2];
-    let mut qp = DualQp::default();
+    let mut qp = DualQp::new(h);
     let mut cons: Vec<Constraint> = Vec::new();
     // identities of the constraints (kind, obstacle, waypoint) for warm starts
     let mut keys: Vec<u64> = Vec::new();
@@ -201,7 +201,7 @@ pub(crate) fn smooth_path(
         }
         warm.clear();
         warm.extend(keys.iter().map(|k| active.binary_search(k).is_ok()));
-        let st = qp.solve(&h, &cons, &warm, &mut e, 1e-12);
+        let st = qp.solve(&cons, &warm, &mut e, 1e-12);
         active.clear();
         active.extend(
             keys.iter()
