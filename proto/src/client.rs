@@ -454,6 +454,7 @@ pub mod obstacle {
     fn shape(id: &str, s: pb::obstacle::Shape) -> pb::Obstacle {
         pb::Obstacle {
             id: id.to_string(),
+            height: None,
             shape: Some(s),
             ..Default::default()
         }

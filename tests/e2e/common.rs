@@ -105,6 +105,7 @@ pub fn obstacle_from_json(o: &Value) -> pb::Obstacle {
     };
     pb::Obstacle {
         id,
+        height: None,
         shape: Some(shape),
     }
 }

@@ -409,6 +409,7 @@ async fn bad_inputs_are_refused_and_change_nothing() {
     let mut rq = reproduce_request("sk", &sc);
     let disc = |i: usize, r: f64| pb::Obstacle {
         id: format!("o{i}"),
+        height: None,
         shape: Some(pb::obstacle::Shape::Sphere(pb::Sphere {
             center: vec![1.0, 1.0],
             radius: r,
@@ -428,6 +429,7 @@ async fn bad_inputs_are_refused_and_change_nothing() {
     );
     rq.obstacles = vec![pb::Obstacle {
         id: "b".into(),
+        height: None,
         shape: Some(pb::obstacle::Shape::Sphere(pb::Sphere {
             center: vec![1.0],
             radius: 0.1,
@@ -440,6 +442,7 @@ async fn bad_inputs_are_refused_and_change_nothing() {
     );
     rq.obstacles = vec![pb::Obstacle {
         id: "none".into(),
+        height: None,
         shape: None,
     }];
     expect(

@@ -293,6 +293,7 @@ async fn bridge_executes_a_skill_on_the_fake_sawyer() {
                 name: "skills/sweep".into(),
                 obstacles: vec![pb::Obstacle {
                     id: "post".into(),
+                    height: None,
                     shape: Some(pb::obstacle::Shape::Sphere(pb::Sphere {
                         center: vec![0.0, 0.08],
                         radius: 0.02,

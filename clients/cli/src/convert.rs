@@ -38,6 +38,7 @@ pub fn obstacle_to_pb(o: &Obstacle) -> pb::Obstacle {
     };
     pb::Obstacle {
         id: o.id.clone(),
+        height: None,
         shape: Some(shape),
     }
 }
@@ -71,6 +72,7 @@ pub fn response_to_domain(r: &pb::ReproduceResponse) -> (Reproduction, (f64, f64
         clearances: v
             .clearances
             .iter()
+            .filter(|c| c.link.is_empty())
             .map(|c| ObstacleClearance {
                 obstacle_id: c.obstacle_id.clone(),
                 clearance: c.clearance,
@@ -105,6 +107,40 @@ fn num(x: f64) -> Value {
 /// `lfd_scenario::reproduction_json`, for every path of the CLI.
 pub fn reproduction_json(r: &Reproduction, train_s: f64, reproduce_s: f64) -> Value {
     lfd_scenario::reproduction_json(r, train_s, reproduce_s)
+}
+
+/// Adds the whole-arm part of a response (when present) to a reproduction
+/// result document: `joint_trajectory` (`joint_names`, `points` with `t`,
+/// `positions`, `velocities`; `max_tool_tilt`), one more entry per link and
+/// obstacle in `verification.clearances` (with `link`), and
+/// `verification.arm_min_clearance`, `worst_link`, `worst_obstacle`.
+pub fn add_whole_arm_json(doc: &mut Value, r: &pb::ReproduceResponse) {
+    let Some(jt) = &r.joint_trajectory else {
+        return;
+    };
+    let v = r.verification.clone().unwrap_or_default();
+    let clear = |x: f64| {
+        num(if x.is_finite() {
+            x
+        } else {
+            lfd_scenario::NO_OBSTACLE_CLEARANCE
+        })
+    };
+    if let Some(list) = doc["verification"]["clearances"].as_array_mut() {
+        for c in v.clearances.iter().filter(|c| !c.link.is_empty()) {
+            list.push(json!({"obstacle_id": c.obstacle_id, "link": c.link, "clearance": clear(c.clearance)}));
+        }
+    }
+    doc["verification"]["arm_min_clearance"] = clear(v.arm_min_clearance.unwrap_or(f64::INFINITY));
+    doc["verification"]["worst_link"] = json!(v.worst_link);
+    doc["verification"]["worst_obstacle"] = json!(v.worst_obstacle);
+    doc["joint_trajectory"] = json!({
+        "joint_names": jt.joint_names,
+        "points": jt.points.iter().map(|p| json!({
+            "t": p.t, "positions": p.positions, "velocities": p.velocities,
+        })).collect::<Vec<_>>(),
+        "max_tool_tilt": num(jt.max_tool_tilt),
+    });
 }
 
 fn state_name(s: i32) -> &'static str {
@@ -180,7 +216,7 @@ pub fn skill_json(s: &pb::Skill) -> Value {
         })).collect::<Vec<_>>(),
         "model": model,
         "training_report": s.training_report.as_ref().map(report_json),
-        "robot": s.robot.as_ref().map(|r| json!({"model": r.model, "tip_frame": r.tip_frame})),
+        "robot": s.robot.as_ref().map(|r| json!({"model": r.model, "tip_frame": r.tip_frame, "table": r.table.as_ref().map(|t| json!({"origin": t.origin, "yaw": t.yaw}))})),
         "aliases": s.aliases,
     })
 }

@@ -109,6 +109,20 @@ enum SkillCmd {
         /// Free-text description.
         #[arg(long, default_value = "")]
         description: String,
+        /// Bind the skill to a robot: the built-in model `sawyer` (for
+        /// joint-space demonstrations and whole-arm reproductions).
+        #[arg(long, value_name = "MODEL")]
+        robot: Option<String>,
+        /// With --robot: a URDF file overriding the built-in model.
+        #[arg(long, requires = "robot")]
+        urdf: Option<PathBuf>,
+        /// With --robot: the tool link (default right_hand).
+        #[arg(long, requires = "robot")]
+        tip_frame: Option<String>,
+        /// With --robot, 2-D skills: where the task plane lies in the robot's
+        /// base frame, origin x,y,z (metres) and yaw about the base z (radians).
+        #[arg(long, requires = "robot", value_parser = parse_table, allow_hyphen_values = true, value_name = "X,Y,Z,YAW")]
+        table: Option<[f64; 4]>,
     },
     /// List skills.
     List,
@@ -186,6 +200,17 @@ impl MethodArg {
     }
 }
 
+fn parse_table(s: &str) -> std::result::Result<[f64; 4], String> {
+    let v: std::result::Result<Vec<f64>, _> =
+        s.split(',').map(|p| p.trim().parse::<f64>()).collect();
+    match v {
+        Ok(v) if v.len() == 4 && v.iter().all(|x| x.is_finite()) => Ok([v[0], v[1], v[2], v[3]]),
+        _ => Err(format!(
+            "'{s}' is not a table frame; write x,y,z,yaw (metres, radians)"
+        )),
+    }
+}
+
 fn parse_point(s: &str) -> std::result::Result<Vec<f64>, String> {
     let v: std::result::Result<Vec<f64>, _> =
         s.split(',').map(|p| p.trim().parse::<f64>()).collect();
@@ -228,6 +253,10 @@ struct ReproduceArgs {
     /// Exit 0 even when the plan fails its verification (the result and the reason are printed either way).
     #[arg(long)]
     allow_failed: bool,
+    /// Also plan the robot's joints keeping every link clear of the obstacles
+    /// (skills bound to a robot); prints the joint trajectory and per-link clearances.
+    #[arg(long)]
+    whole_arm: bool,
 }
 
 #[derive(Subcommand, Debug)]
@@ -353,8 +382,32 @@ async fn run(cli: Cli) -> Result<Exit> {
                     name,
                     dimension,
                     description,
+                    robot,
+                    urdf,
+                    tip_frame,
+                    table,
                 } => {
-                    let s = rpc::create(&mut client, &name, dimension, &description).await?;
+                    let s = match robot {
+                        None => rpc::create(&mut client, &name, dimension, &description).await?,
+                        Some(model) => {
+                            let urdf = match &urdf {
+                                Some(p) => std::fs::read_to_string(p)
+                                    .with_context(|| format!("{}: cannot read", p.display()))?,
+                                None => String::new(),
+                            };
+                            let binding = pb::RobotBinding {
+                                model,
+                                urdf,
+                                tip_frame: tip_frame.unwrap_or_default(),
+                                table: table.map(|t| pb::TableFrame {
+                                    origin: t[..3].to_vec(),
+                                    yaw: t[3],
+                                }),
+                            };
+                            rpc::create_bound(&mut client, &name, dimension, &description, binding)
+                                .await?
+                        }
+                    };
                     if cli.json {
                         print_json(&skill_json(&s));
                     } else {
@@ -463,9 +516,9 @@ async fn run(cli: Cli) -> Result<Exit> {
             }
         }
         Cmd::Reproduce(a) => {
-            let obstacles = match &a.obstacles {
-                Some(p) => scen::load_obstacles(p)?,
-                None => vec![],
+            let (obstacles, heights) = match &a.obstacles {
+                Some(p) => scen::load_obstacles_with_heights(p)?,
+                None => (vec![], vec![]),
             };
             let mut client = rpc::connect(&url()).await?;
             let req = pb::ReproduceRequest {
@@ -473,20 +526,30 @@ async fn run(cli: Cli) -> Result<Exit> {
                 revision: 0,
                 start: a.start.unwrap_or_default(),
                 goal: a.goal.unwrap_or_default(),
-                obstacles: obstacles.iter().map(convert::obstacle_to_pb).collect(),
+                obstacles: obstacles
+                    .iter()
+                    .zip(heights.iter().chain(std::iter::repeat(&None)))
+                    .map(|(o, h)| pb::Obstacle {
+                        height: *h,
+                        ..convert::obstacle_to_pb(o)
+                    })
+                    .collect(),
                 tool_radius: a.tool_radius,
                 margin: a.margin,
                 steps: a.steps,
                 method: a.method.pb() as i32,
                 confidence: a.confidence,
-                whole_arm: false,
+                whole_arm: a.whole_arm,
             };
             let r = client.reproduce(req).await?.into_inner();
             let (repro, (train_s, repro_s)) = response_to_domain(&r);
             if cli.json {
-                print_json(&reproduction_json(&repro, train_s, repro_s));
+                let mut doc = reproduction_json(&repro, train_s, repro_s);
+                convert::add_whole_arm_json(&mut doc, &r);
+                print_json(&doc);
             } else {
                 print_summary(&repro, repro_s);
+                print_arm_summary(&r);
             }
             let v = &repro.verification;
             exit = exit::of_verification(v.success, v.reason.as_deref(), a.allow_failed);
@@ -639,5 +702,35 @@ fn print_summary(r: &lfd_plan::Reproduction, reproduce_s: f64) {
     }
     if let Some(reason) = &v.reason {
         println!("  reason: {reason}");
+    }
+}
+
+fn print_arm_summary(r: &pb::ReproduceResponse) {
+    let Some(jt) = &r.joint_trajectory else {
+        return;
+    };
+    let v = r.verification.clone().unwrap_or_default();
+    println!(
+        "  whole arm: {} joint points ({}); closest link {}; tool tilt at most {:.3} deg",
+        jt.points.len(),
+        jt.joint_names.join(", "),
+        match v.arm_min_clearance {
+            Some(c) if c.is_finite() => format!(
+                "{} at {:.3} mm from {}",
+                v.worst_link,
+                c * 1e3,
+                v.worst_obstacle
+            ),
+            _ => "n/a (no obstacles)".into(),
+        },
+        jt.max_tool_tilt.to_degrees(),
+    );
+    for c in v.clearances.iter().filter(|c| !c.link.is_empty()) {
+        println!(
+            "  link {:<14} to {:<12} {:.3} mm",
+            c.link,
+            c.obstacle_id,
+            c.clearance * 1e3
+        );
     }
 }

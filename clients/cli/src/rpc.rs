@@ -70,6 +70,30 @@ pub async fn create(
         .ok_or_else(|| no_reply("server returned no skill"))
 }
 
+/// Creates an empty skill bound to a robot.
+pub async fn create_bound(
+    c: &mut Client,
+    id: &str,
+    dimension: i32,
+    description: &str,
+    robot: pb::RobotBinding,
+) -> Result<pb::Skill> {
+    let r = c
+        .create_skill(pb::CreateSkillRequest {
+            skill_id: id.to_string(),
+            skill: Some(pb::Skill {
+                dimension,
+                description: description.to_string(),
+                robot: Some(robot),
+                ..Default::default()
+            }),
+        })
+        .await?;
+    r.into_inner()
+        .skill
+        .ok_or_else(|| no_reply("server returned no skill"))
+}
+
 /// Reads a skill.
 pub async fn get(c: &mut Client, name: &str) -> Result<pb::Skill> {
     let r = c

@@ -20,10 +20,15 @@ pub fn load(path: &Path) -> Result<Scenario> {
 
 /// Loads an obstacles file `{"obstacles": [...]}` (scenario format, strict).
 pub fn load_obstacles(path: &Path) -> Result<Vec<Obstacle>> {
+    Ok(load_obstacles_with_heights(path)?.0)
+}
+
+/// [`load_obstacles`] with each 2-D obstacle's `height` (None when absent).
+pub fn load_obstacles_with_heights(path: &Path) -> Result<(Vec<Obstacle>, Vec<Option<f64>>)> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("{}: cannot read", path.display()))?;
     let dim = infer_dimension(&text);
-    Ok(lfd_scenario::parse_obstacles(
+    Ok(lfd_scenario::parse_obstacles_with_heights(
         &path.display().to_string(),
         &text,
         dim,

@@ -91,6 +91,11 @@ pub struct Args {
     /// with a joint-space approach, as a live run does with the measured joints.
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub from_joints: Vec<f64>,
+    /// Do not ask the service for a whole-arm plan (by default it is asked
+    /// whenever the skill has a robot binding in the same frame, and its
+    /// joint trajectory is what runs).
+    #[arg(long)]
+    no_whole_arm: bool,
     /// Print the trajectory instead of moving the robot.
     #[arg(long)]
     pub dry_run: bool,
@@ -128,6 +133,9 @@ struct Reproduction {
     times: Vec<f64>,
     positions: Vec<Vec<f64>>,
     table: Option<plan::Table>,
+    /// The service's whole-arm joint trajectory (one point per waypoint, in
+    /// the driver's joint order), when it planned one.
+    joints: Option<Vec<Vec<f64>>>,
 }
 
 fn table_arg(args: &Args) -> anyhow::Result<Option<plan::Table>> {
@@ -175,6 +183,7 @@ fn reproduction_file(path: &std::path::Path, args: &Args) -> anyhow::Result<Repr
         times,
         positions,
         table: table_arg(args)?,
+        joints: None,
     })
 }
 
@@ -230,6 +239,25 @@ async fn reproduce(args: &Args) -> anyhow::Result<Reproduction> {
         );
     }
     let table = if dim == 3 { None } else { table };
+    // Whole-arm planning on the service when the skill's binding places the
+    // task in the same base frame the bridge uses.
+    let bound_table = skill
+        .robot
+        .as_ref()
+        .and_then(|r| r.table.as_ref())
+        .filter(|t| t.origin.len() == 3)
+        .map(|t| plan::Table {
+            origin: [t.origin[0], t.origin[1], t.origin[2]],
+            yaw: t.yaw,
+        });
+    let whole_arm = !args.no_whole_arm
+        && skill.robot.is_some()
+        && (dim == 3 || (bound_table.is_some() && bound_table == table));
+    if !whole_arm && !args.no_whole_arm && skill.robot.is_some() && dim == 2 {
+        eprintln!(
+            "warning: --table differs from the skill's robot binding: no whole-arm plan from the service; only the tool is kept clear"
+        );
+    }
     let resp = client
         .reproduce(pb::ReproduceRequest {
             name: name.clone(),
@@ -239,6 +267,7 @@ async fn reproduce(args: &Args) -> anyhow::Result<Reproduction> {
             obstacles,
             tool_radius: args.tool_radius,
             steps: args.steps,
+            whole_arm,
             ..Default::default()
         })
         .await
@@ -249,12 +278,47 @@ async fn reproduce(args: &Args) -> anyhow::Result<Reproduction> {
     {
         eprintln!("warning: the service's verification failed: {}", v.reason);
     }
+    let joints = match &resp.joint_trajectory {
+        Some(jt) => Some(joints_in_driver_order(jt).map_err(|e| anyhow!("Reproduce {name}: {e}"))?),
+        None => None,
+    };
     Ok(Reproduction {
         demonstrated: skill.model.as_ref().map(|m| m.duration),
         times: resp.trajectory.iter().map(|w| w.t).collect(),
         positions: resp.trajectory.into_iter().map(|w| w.position).collect(),
         table,
+        joints,
     })
+}
+
+/// The joint trajectory of a whole-arm answer in the driver's joint order
+/// (matched by name).
+fn joints_in_driver_order(jt: &pb::JointTrajectory) -> Result<Vec<Vec<f64>>, String> {
+    let cols: Vec<usize> = lfd_kinematics::sawyer::JOINT_NAMES
+        .iter()
+        .map(|n| {
+            jt.joint_names.iter().position(|x| x == n).ok_or_else(|| {
+                format!(
+                    "the joint trajectory lacks joint {n} (it has {:?})",
+                    jt.joint_names
+                )
+            })
+        })
+        .collect::<Result<_, _>>()?;
+    jt.points
+        .iter()
+        .enumerate()
+        .map(|(k, p)| {
+            if p.positions.len() != jt.joint_names.len() {
+                return Err(format!(
+                    "joint point {k} has {} positions for {} joints",
+                    p.positions.len(),
+                    jt.joint_names.len()
+                ));
+            }
+            Ok(cols.iter().map(|&c| p.positions[c]).collect())
+        })
+        .collect()
 }
 
 fn load_chain(args: &Args) -> anyhow::Result<Chain> {
@@ -306,9 +370,19 @@ async fn run(args: &Args) -> anyhow::Result<()> {
             n => bail!("--from-joints takes 7 joint values, got {n}"),
         };
         let seed = current.unwrap_or(&lfd_kinematics::sawyer::NEUTRAL);
-        let mut traj = plan::plan(
-            &chain, &cartesian, &rep.times, yaw, seed, current, &settings,
-        )
+        let mut traj = match &rep.joints {
+            Some(qs) => plan::plan_joints(
+                &chain,
+                &cartesian,
+                &rep.times,
+                qs.clone(),
+                current,
+                &settings,
+            ),
+            None => plan::plan(
+                &chain, &cartesian, &rep.times, yaw, seed, current, &settings,
+            ),
+        }
         .map_err(|e| anyhow!(e))?;
         traj.demonstrated_duration = rep.demonstrated;
         if args.json {
@@ -333,17 +407,29 @@ async fn run(args: &Args) -> anyhow::Result<()> {
         anyhow!("no ROS master: pass --ros-master URL or set ROS_MASTER_URI (or use --dry-run)")
     })?;
     let report = ros::execute(&master, args.mode, args.joint_tolerance, |current| {
-        plan::plan(
-            &chain,
-            &cartesian,
-            &rep.times,
-            yaw,
-            // The same IK seed as a dry run: what was dry-run is what runs;
-            // the approach from the current joints is prepended.
-            &lfd_kinematics::sawyer::NEUTRAL,
-            Some(current),
-            &settings,
-        )
+        match &rep.joints {
+            // The service's whole-arm joints, with the approach from the
+            // current joints prepended.
+            Some(qs) => plan::plan_joints(
+                &chain,
+                &cartesian,
+                &rep.times,
+                qs.clone(),
+                Some(current),
+                &settings,
+            ),
+            None => plan::plan(
+                &chain,
+                &cartesian,
+                &rep.times,
+                yaw,
+                // The same IK seed as a dry run: what was dry-run is what runs;
+                // the approach from the current joints is prepended.
+                &lfd_kinematics::sawyer::NEUTRAL,
+                Some(current),
+                &settings,
+            ),
+        }
     })
     .await;
     let ok = report.outcome == "succeeded";

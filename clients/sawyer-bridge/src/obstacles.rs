@@ -8,13 +8,19 @@ use lfd_proto::v1 as pb;
 use std::path::Path;
 
 /// Loads an obstacles file for a skill of dimension `dim`; errors name the
-/// file, the key and the problem.
+/// file, the key and the problem. A 2-D obstacle's `height` (whole-arm
+/// requests: extruded from the table up to it) travels with it.
 pub fn load(path: &Path, dim: usize) -> anyhow::Result<Vec<pb::Obstacle>> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    Ok(parse(&path.display().to_string(), &text, dim)?
+    let (obstacles, heights) = parse_with_heights(&path.display().to_string(), &text, dim)?;
+    Ok(obstacles
         .iter()
-        .map(to_pb)
+        .zip(heights)
+        .map(|(o, h)| pb::Obstacle {
+            height: h,
+            ..to_pb(o)
+        })
         .collect())
 }
 
@@ -24,10 +30,19 @@ pub fn parse(
     text: &str,
     dim: usize,
 ) -> Result<Vec<Obstacle>, lfd_scenario::ScenarioError> {
+    Ok(parse_with_heights(file, text, dim)?.0)
+}
+
+/// [`parse`] with each obstacle's `height` (None when absent).
+pub fn parse_with_heights(
+    file: &str,
+    text: &str,
+    dim: usize,
+) -> Result<(Vec<Obstacle>, Vec<Option<f64>>), lfd_scenario::ScenarioError> {
     if text.trim_start().starts_with('[') {
-        lfd_scenario::parse_obstacles(file, &format!("{{\"obstacles\": {text}}}"), dim)
+        lfd_scenario::parse_obstacles_with_heights(file, &format!("{{\"obstacles\": {text}}}"), dim)
     } else {
-        lfd_scenario::parse_obstacles(file, text, dim)
+        lfd_scenario::parse_obstacles_with_heights(file, text, dim)
     }
 }
 
@@ -61,6 +76,7 @@ pub fn to_pb(o: &Obstacle) -> pb::Obstacle {
     };
     pb::Obstacle {
         id: o.id.clone(),
+        height: None,
         shape: Some(shape),
     }
 }
@@ -89,5 +105,19 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("obstacles[0].sphere.r: unknown key"), "{e}");
+        // A height is kept for 2-D obstacles, refused in 3-D.
+        let tall = r#"[{"id": "t", "box": {"center": [0, 0], "half_extents": [0.1, 0.1]}, "height": 0.4}]"#;
+        assert_eq!(
+            parse_with_heights("o.json", tall, 2).unwrap().1,
+            vec![Some(0.4)]
+        );
+        let e = parse(
+            "o.json",
+            r#"[{"sphere": {"center": [0, 0, 0], "radius": 1}, "height": 0.4}]"#,
+            3,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("obstacles[0].height"), "{e}");
     }
 }

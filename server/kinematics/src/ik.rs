@@ -98,7 +98,7 @@ pub struct IkSolution {
 }
 
 /// Task error and Jacobian rows for a target.
-fn task_error(
+pub(crate) fn task_error(
     tip: &Isometry3<f64>,
     jac: &nalgebra::Matrix6xX<f64>,
     target: &IkTarget,
@@ -172,7 +172,7 @@ fn task_error(
 }
 
 /// Gradient of Chan & Dubey's limit criterion for one joint (0 if unbounded).
-fn limit_gradient(q: f64, l: f64, u: f64) -> f64 {
+pub(crate) fn limit_gradient(q: f64, l: f64, u: f64) -> f64 {
     if !l.is_finite() || !u.is_finite() {
         return 0.0;
     }

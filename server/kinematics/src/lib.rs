@@ -6,15 +6,20 @@
 //! * [`Chain::ik`] / [`Chain::ik_path`]: weighted, clamping-aware damped least
 //!   squares with joint-limit avoidance and a null-space pull to a rest posture.
 //! * [`Chain::collision_shapes`]: the links' collision primitives as parry3d shapes.
+//! * [`ArmGeometry`] / [`Chain::ik_path_avoiding`]: link-to-obstacle clearances
+//!   and IK along a path that pushes the links away from obstacles in the null
+//!   space of the tool task.
 //! * [`sawyer`]: the built-in Sawyer model.
 #![warn(missing_docs)]
 
+pub mod avoid;
 pub mod collision;
 mod error;
 pub mod ik;
 mod model;
 pub mod sawyer;
 
+pub use avoid::{ArmGeometry, ArmObstacle, AvoidOptions};
 pub use collision::{PlacedShape, distance, signed_distance};
 pub use error::KinematicsError;
 pub use ik::{IkOptions, IkSolution, IkTarget, OrientationTarget};

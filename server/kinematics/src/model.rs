@@ -269,15 +269,15 @@ impl RobotModel {
 pub struct Chain {
     model: RobotModel,
     base: usize,
-    tip: usize,
+    pub(crate) tip: usize,
     /// Joint indices from base to tip (fixed ones included).
-    path: Vec<usize>,
+    pub(crate) path: Vec<usize>,
     /// Indices into `path` of the actuated joints.
-    actuated: Vec<usize>,
+    pub(crate) actuated: Vec<usize>,
     /// For each link below the base whose pose depends only on chain joints:
     /// (link index, index into `path` after which its chain ancestor is placed
     /// (None = the base itself), fixed transform from that ancestor).
-    attached: Vec<(usize, Option<usize>, Isometry3<f64>)>,
+    pub(crate) attached: Vec<(usize, Option<usize>, Isometry3<f64>)>,
 }
 
 impl Chain {
@@ -390,7 +390,7 @@ impl Chain {
             .collect()
     }
 
-    fn check(&self, q: &[f64]) -> Result<(), KinematicsError> {
+    pub(crate) fn check(&self, q: &[f64]) -> Result<(), KinematicsError> {
         if q.len() != self.dof() {
             return Err(KinematicsError::WrongLength {
                 expected: self.dof(),
@@ -404,7 +404,7 @@ impl Chain {
     }
 
     /// Poses (in the base frame) of the frames after each joint of the path.
-    fn path_frames(&self, q: &[f64]) -> Vec<Isometry3<f64>> {
+    pub(crate) fn path_frames(&self, q: &[f64]) -> Vec<Isometry3<f64>> {
         let mut out = Vec::with_capacity(self.path.len());
         let mut cur = Isometry3::identity();
         let mut k = 0;
@@ -452,6 +452,14 @@ impl Chain {
     pub fn jacobian(&self, q: &[f64]) -> Result<(Isometry3<f64>, Matrix6xX<f64>), KinematicsError> {
         self.check(q)?;
         let frames = self.path_frames(q);
+        Ok(self.jacobian_from_frames(&frames))
+    }
+
+    /// [`Chain::jacobian`] from the frames of [`Chain::path_frames`].
+    pub(crate) fn jacobian_from_frames(
+        &self,
+        frames: &[Isometry3<f64>],
+    ) -> (Isometry3<f64>, Matrix6xX<f64>) {
         let tip = frames.last().copied().unwrap_or_else(Isometry3::identity);
         let p_tip = tip.translation.vector;
         let mut jac = Matrix6xX::zeros(self.dof());
@@ -473,6 +481,6 @@ impl Chain {
                 }
             }
         }
-        Ok((tip, jac))
+        (tip, jac)
     }
 }

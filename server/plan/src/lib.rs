@@ -4,6 +4,9 @@
 //! classic and modified artificial potential fields (Eq. 14-21, 27-28), and a
 //! verification of every answer.
 //!
+//! [`whole_arm`] plans the joints of a robot arm along the answer, keeping
+//! every link clear of the obstacles.
+//!
 //! 2-D and 3-D share one source. Pure: no I/O, no async runtime.
 #![warn(missing_docs)]
 
@@ -14,6 +17,7 @@ pub(crate) mod geometry;
 pub mod obstacle;
 pub mod reproduce;
 pub mod track;
+pub mod whole_arm;
 
 pub use collider::Collider;
 pub use error::PlanError;

@@ -70,6 +70,10 @@ pub struct Scenario {
     pub obstacles: Vec<Obstacle>,
     /// The motion of each obstacle (same order; None = static).
     pub motions: Vec<Option<Motion>>,
+    /// The height of each 2-D obstacle above the table for whole-arm
+    /// requests (same order; None = not given).
+    #[serde(default)]
+    pub heights: Vec<Option<f64>>,
 }
 
 impl Scenario {
@@ -274,11 +278,20 @@ impl Scenario {
                 ),
             ));
         }
-        let (obstacles, motions) = match m.get("obstacles") {
-            None => (vec![], vec![]),
-            Some(v) => parse_obstacles_value(&p, "obstacles", v, dimension, true)?
-                .into_iter()
-                .unzip(),
+        let (obstacles, motions, heights) = match m.get("obstacles") {
+            None => (vec![], vec![], vec![]),
+            Some(v) => {
+                let parsed = parse_obstacles_value(&p, "obstacles", v, dimension, true)?;
+                let mut o = Vec::with_capacity(parsed.len());
+                let mut mo = Vec::with_capacity(parsed.len());
+                let mut h = Vec::with_capacity(parsed.len());
+                for (a, b, c) in parsed {
+                    o.push(a);
+                    mo.push(b);
+                    h.push(c);
+                }
+                (o, mo, h)
+            }
         };
         Ok(Scenario {
             name,
@@ -295,6 +308,7 @@ impl Scenario {
             confidence,
             obstacles,
             motions,
+            heights,
         })
     }
 

@@ -19,7 +19,7 @@ mod run;
 pub use error::ScenarioError;
 pub use format::{Scenario, TrainSpec};
 pub use motion::{Motion, MotionEntry, translated};
-pub use obstacles::parse_obstacles;
+pub use obstacles::{parse_obstacles, parse_obstacles_with_heights};
 pub use run::{
     NO_OBSTACLE_CLEARANCE, ScenarioOutcome, reproduce_timed, reproduction_json, run_scenario,
 };

@@ -1,6 +1,6 @@
 //! Obstacle lists in the scenario format: `sphere`, `box`, `capsule` and
-//! `convex_hull`, each with an optional `id` and, in scenario files, an
-//! optional `motion`.
+//! `convex_hull`, each with an optional `id`, in 2-D an optional `height`
+//! (for whole-arm requests) and, in scenario files, an optional `motion`.
 use crate::ScenarioError;
 use crate::json::{P, kind};
 use crate::motion::{Motion, parse_motion};
@@ -9,11 +9,23 @@ use serde_json::Value;
 
 /// Parses an obstacles document `{"obstacles": [...]}` (the CLI's
 /// `--obstacles FILE.json`) strictly, for a skill of dimension `dim`.
+/// Heights (2-D only) are checked and dropped; see [`parse_obstacles_with_heights`].
 pub fn parse_obstacles(
     file_name: &str,
     text: &str,
     dim: usize,
 ) -> Result<Vec<Obstacle>, ScenarioError> {
+    Ok(parse_obstacles_with_heights(file_name, text, dim)?.0)
+}
+
+/// [`parse_obstacles`] with each obstacle's `height` (2-D obstacles only:
+/// the shape extruded from the table plane up to `height` metres for
+/// whole-arm requests; None when absent), parallel to the obstacles.
+pub fn parse_obstacles_with_heights(
+    file_name: &str,
+    text: &str,
+    dim: usize,
+) -> Result<(Vec<Obstacle>, Vec<Option<f64>>), ScenarioError> {
     let p = P { file: file_name };
     let root: Value =
         serde_json::from_str(text).map_err(|e| p.err("", format!("not valid JSON: {e}")))?;
@@ -21,8 +33,8 @@ pub fn parse_obstacles(
     Ok(
         parse_obstacles_value(&p, "obstacles", &m["obstacles"], dim, false)?
             .into_iter()
-            .map(|(o, _)| o)
-            .collect(),
+            .map(|(o, _, h)| (o, h))
+            .unzip(),
     )
 }
 
@@ -36,7 +48,7 @@ pub(crate) fn parse_obstacles_value(
     v: &Value,
     dim: usize,
     allow_motion: AllowMotion,
-) -> Result<Vec<(Obstacle, Option<Motion>)>, ScenarioError> {
+) -> Result<Vec<(Obstacle, Option<Motion>, Option<f64>)>, ScenarioError> {
     let arr = p.arr(key, v)?;
     let mut out = Vec::with_capacity(arr.len());
     let mut ids = std::collections::HashSet::new();
@@ -45,9 +57,39 @@ pub(crate) fn parse_obstacles_value(
         let om = p.obj(
             &ok,
             o,
-            &["id", "sphere", "box", "capsule", "convex_hull", "motion"],
+            &[
+                "id",
+                "sphere",
+                "box",
+                "capsule",
+                "convex_hull",
+                "motion",
+                "height",
+            ],
             &[],
         )?;
+        let height = match om.get("height") {
+            Some(_) if dim != 2 => {
+                return Err(p.err(
+                    &format!("{ok}.height"),
+                    "height belongs to obstacles of 2-D (table) scenes; 3-D obstacles are given as 3-D shapes",
+                ));
+            }
+            Some(hv) => {
+                let h = p.positive(&format!("{ok}.height"), hv)?;
+                if h > lfd_plan::whole_arm::MAX_HEIGHT {
+                    return Err(p.err(
+                        &format!("{ok}.height"),
+                        format!(
+                            "must be at most {} metres, got {h}",
+                            lfd_plan::whole_arm::MAX_HEIGHT
+                        ),
+                    ));
+                }
+                Some(h)
+            }
+            None => None,
+        };
         let motion = match om.get("motion") {
             Some(_) if !allow_motion => {
                 return Err(p.err(
@@ -73,7 +115,7 @@ pub(crate) fn parse_obstacles_value(
         }
         let kinds: Vec<&String> = om
             .keys()
-            .filter(|k| k.as_str() != "id" && k.as_str() != "motion")
+            .filter(|k| !matches!(k.as_str(), "id" | "motion" | "height"))
             .collect();
         if kinds.len() != 1 {
             return Err(p.err(
@@ -159,7 +201,7 @@ pub(crate) fn parse_obstacles_value(
         obstacle
             .validate(dim)
             .map_err(|e| p.err(&sk, e.to_string()))?;
-        out.push((obstacle, motion));
+        out.push((obstacle, motion, height));
     }
     Ok(out)
 }

@@ -441,6 +441,7 @@ pub fn reproduce_from_pb(r: pb::ReproduceRequest) -> Result<engine::ReproduceReq
             r.steps
         )));
     }
+    let heights: Vec<Option<f64>> = r.obstacles.iter().map(|o| o.height).collect();
     let obstacles = r
         .obstacles
         .into_iter()
@@ -471,6 +472,11 @@ pub fn reproduce_from_pb(r: pb::ReproduceRequest) -> Result<engine::ReproduceReq
             },
         },
         whole_arm: r.whole_arm,
+        heights: if heights.iter().any(Option::is_some) {
+            heights
+        } else {
+            vec![]
+        },
     })
 }
 
@@ -511,9 +517,25 @@ pub fn reproduction_to_pb(o: &ReproduceOutcome) -> pb::ReproduceResponse {
                     clearance: c.clearance,
                     link: String::new(),
                 })
+                .chain(o.arm.iter().flat_map(|a| {
+                    a.clearances.iter().map(|c| pb::ObstacleClearance {
+                        obstacle_id: c.obstacle_id.clone(),
+                        clearance: c.clearance,
+                        link: c.link.clone(),
+                    })
+                }))
                 .collect(),
-            arm_min_clearance: o.arm.as_ref().map(|a| a.0),
-            worst_link: o.arm.as_ref().map(|a| a.1.clone()).unwrap_or_default(),
+            arm_min_clearance: o.arm.as_ref().map(|a| a.min_clearance),
+            worst_link: o
+                .arm
+                .as_ref()
+                .map(|a| a.worst_link.clone())
+                .unwrap_or_default(),
+            worst_obstacle: o
+                .arm
+                .as_ref()
+                .map(|a| a.worst_obstacle.clone())
+                .unwrap_or_default(),
             max_turn: v.max_turn,
             peak_acceleration: v.peak_acceleration,
             peak_jerk: v.peak_jerk,
@@ -524,6 +546,19 @@ pub fn reproduction_to_pb(o: &ReproduceOutcome) -> pb::ReproduceResponse {
             reproduce_s: o.reproduce_seconds,
         }),
         revision: o.revision,
+        joint_trajectory: o.arm.as_ref().map(|a| pb::JointTrajectory {
+            joint_names: a.joint_names.clone(),
+            points: a
+                .points
+                .iter()
+                .map(|p| pb::JointTrajectoryPoint {
+                    t: p.t,
+                    positions: p.positions.clone(),
+                    velocities: p.velocities.clone(),
+                })
+                .collect(),
+            max_tool_tilt: a.max_tool_tilt,
+        }),
     }
 }
 
@@ -580,6 +615,7 @@ mod tests {
                 3,
                 pb::Obstacle {
                     id: String::new(),
+                    height: None,
                     shape: Some(pb::obstacle::Shape::ConvexHull(pb::ConvexHull {
                         points: vec![0.0, 0.0, 1.0, 0.0, 0.0, 1.0],
                     })),

@@ -1,15 +1,11 @@
 //! Skills with a robot binding: joint-space demonstrations mapped to
-//! task space by forward kinematics, and the whole-arm clearance check.
+//! task space by forward kinematics, and the binding's whole-arm planner
+//! (`lfd_plan::whole_arm`).
 
-use lfd_kinematics::nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
-use lfd_kinematics::parry3d_f64::shape::SharedShape;
-use lfd_kinematics::{Chain, IkTarget, OrientationTarget, sawyer};
-use lfd_plan::{Obstacle, Shape, Waypoint};
+use lfd_kinematics::nalgebra::{UnitQuaternion, Vector3};
+use lfd_kinematics::{Chain, sawyer};
+use lfd_plan::whole_arm::{TaskFrame, WholeArm};
 use lfd_store::RobotBinding;
-
-/// Height of the prism a 2-D (table) obstacle is extruded to for the
-/// whole-arm check, metres above the table plane.
-pub const OBSTACLE_HEIGHT_2D: f64 = 0.3;
 
 /// The chain of a binding: the built-in model (`sawyer`) or the given URDF,
 /// from the URDF's root link to `tip_frame` (default `right_hand`).
@@ -130,222 +126,23 @@ pub fn joint_rows_to_task(
         .collect()
 }
 
-/// An obstacle as a parry shape in the base frame.
-fn obstacle_shape(
-    o: &Obstacle,
-    dimension: usize,
-    table: Option<([f64; 3], f64)>,
-) -> Result<(Isometry3<f64>, SharedShape), String> {
-    let bad = |what: &str| format!("obstacle {}: {what}", o.id);
-    if dimension == 3 {
-        let p3 = |v: &[f64]| -> Result<Point3<f64>, String> {
-            if v.len() == 3 {
-                Ok(Point3::new(v[0], v[1], v[2]))
-            } else {
-                Err(bad("expected 3 coordinates"))
-            }
-        };
-        return Ok(match &o.shape {
-            Shape::Sphere { center, radius } => (
-                Isometry3::from(p3(center)?.coords),
-                SharedShape::ball(*radius),
-            ),
-            Shape::Box {
-                center,
-                half_extents,
-                orientation,
-                ..
-            } => {
-                let c = p3(center)?;
-                let h = p3(half_extents)?;
-                let r = match orientation {
-                    Some([x, y, z, w]) => UnitQuaternion::from_quaternion(
-                        lfd_kinematics::nalgebra::Quaternion::new(*w, *x, *y, *z),
-                    ),
-                    None => UnitQuaternion::identity(),
-                };
-                (
-                    Isometry3::from_parts(Translation3::from(c.coords), r),
-                    SharedShape::cuboid(h.x, h.y, h.z),
-                )
-            }
-            Shape::Capsule { a, b, radius } => (
-                Isometry3::identity(),
-                SharedShape::capsule(p3(a)?, p3(b)?, *radius),
-            ),
-            Shape::ConvexHull { points } => {
-                let pts: Vec<Point3<f64>> =
-                    points.iter().map(|p| p3(p)).collect::<Result<_, _>>()?;
-                (
-                    Isometry3::identity(),
-                    SharedShape::convex_hull(&pts).ok_or_else(|| bad("degenerate convex hull"))?,
-                )
-            }
-        });
-    }
-    // 2-D: a prism from the table plane up to OBSTACLE_HEIGHT_2D.
-    let (origin, tyaw) = table.ok_or_else(|| bad("2-D skill without a table frame"))?;
-    let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), tyaw);
-    let to_base =
-        |x: f64, y: f64, z: f64| Point3::from(Vector3::from(origin) + rot * Vector3::new(x, y, z));
-    let p2 = |v: &[f64]| -> Result<(f64, f64), String> {
-        if v.len() == 2 {
-            Ok((v[0], v[1]))
-        } else {
-            Err(bad("expected 2 coordinates"))
-        }
-    };
-    let h = OBSTACLE_HEIGHT_2D;
-    let prism = |outline: &[(f64, f64)]| -> Result<SharedShape, String> {
-        let pts: Vec<Point3<f64>> = outline
-            .iter()
-            .flat_map(|&(x, y)| [to_base(x, y, 0.0), to_base(x, y, h)])
-            .collect();
-        SharedShape::convex_hull(&pts).ok_or_else(|| bad("degenerate outline"))
-    };
-    // Circumscribed 24-gon, so the prism contains the disc.
-    let circle = |cx: f64, cy: f64, r: f64| -> Vec<(f64, f64)> {
-        let rr = r / (std::f64::consts::PI / 24.0).cos();
-        (0..24)
-            .map(|k| {
-                let a = k as f64 * std::f64::consts::TAU / 24.0;
-                (cx + rr * a.cos(), cy + rr * a.sin())
-            })
-            .collect()
-    };
-    Ok(match &o.shape {
-        Shape::Sphere { center, radius } => {
-            let (x, y) = p2(center)?;
-            let c = to_base(x, y, h / 2.0);
-            // parry cylinders run along y: turn onto z.
-            let iso = Isometry3::from_parts(
-                Translation3::from(c.coords),
-                UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
-            );
-            (iso, SharedShape::cylinder(h / 2.0, *radius))
-        }
-        Shape::Box {
-            center,
-            half_extents,
-            yaw,
-            ..
-        } => {
-            let (x, y) = p2(center)?;
-            let (hx, hy) = p2(half_extents)?;
-            let c = to_base(x, y, h / 2.0);
-            let r = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), tyaw + yaw);
-            (
-                Isometry3::from_parts(Translation3::from(c.coords), r),
-                SharedShape::cuboid(hx, hy, h / 2.0),
-            )
-        }
-        Shape::Capsule { a, b, radius } => {
-            let (ax, ay) = p2(a)?;
-            let (bx, by) = p2(b)?;
-            let mut outline = circle(ax, ay, *radius);
-            outline.extend(circle(bx, by, *radius));
-            (Isometry3::identity(), prism(&outline)?)
-        }
-        Shape::ConvexHull { points } => {
-            let outline: Vec<(f64, f64)> =
-                points.iter().map(|p| p2(p)).collect::<Result<_, _>>()?;
-            (Isometry3::identity(), prism(&outline)?)
-        }
-    })
-}
-
-/// Whole-arm verification (beyond the paper): solves IK along `trajectory`
-/// (tool pointing down, seeded waypoint to waypoint from the neutral pose) and
-/// measures every link's collision primitive against every obstacle. Returns
-/// the smallest signed distance (negative = penetration; +inf without
-/// obstacles) and the link that came closest. 2-D obstacles are prisms from
-/// the table plane up to [`OBSTACLE_HEIGHT_2D`].
-pub fn whole_arm_check(
-    binding: &RobotBinding,
-    dimension: usize,
-    trajectory: &[Waypoint],
-    obstacles: &[Obstacle],
-) -> Result<(f64, String), String> {
+/// The whole-arm planner of a binding for a `dimension`-D skill: the chain,
+/// its collision geometry and the task frame (2-D skills need the binding's
+/// table frame). Built once per cached model.
+pub fn whole_arm_for(binding: &RobotBinding, dimension: usize) -> Result<WholeArm, String> {
     let chain = chain_for(binding)?;
-    let table = if dimension == 2 {
-        Some(table_of(binding)?)
+    let frame = if dimension == 2 {
+        let (origin, yaw) = table_of(binding)?;
+        TaskFrame::Table { origin, yaw }
     } else {
-        None
+        TaskFrame::Base
     };
-    let coords = |w: &Waypoint, d: usize| -> Result<(), String> {
-        if w.position.len() == d {
-            Ok(())
-        } else {
-            Err(format!(
-                "waypoint at t={} has {} coordinates, the skill is {d}-D",
-                w.t,
-                w.position.len()
-            ))
-        }
-    };
-    let (yaw, targets): (f64, Vec<Vector3<f64>>) = match table {
-        Some((o, yaw)) => {
-            let r = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw);
-            let pts = trajectory
-                .iter()
-                .map(|w| {
-                    coords(w, 2)?;
-                    Ok(Vector3::from(o) + r * Vector3::new(w.position[0], w.position[1], 0.0))
-                })
-                .collect::<Result<_, String>>()?;
-            (yaw, pts)
-        }
-        None => (
-            0.0,
-            trajectory
-                .iter()
-                .map(|w| {
-                    coords(w, 3)?;
-                    Ok(Vector3::new(w.position[0], w.position[1], w.position[2]))
-                })
-                .collect::<Result<_, String>>()?,
-        ),
-    };
-    if obstacles.is_empty() || targets.is_empty() {
-        return Ok((f64::INFINITY, String::new()));
-    }
-    let shapes: Vec<(Isometry3<f64>, SharedShape)> = obstacles
-        .iter()
-        .map(|o| obstacle_shape(o, dimension, table))
-        .collect::<Result<_, _>>()?;
-    let orientation = OrientationTarget::Full(sawyer::tool_down(yaw));
-    let ik_targets: Vec<IkTarget> = targets
-        .iter()
-        .map(|p| IkTarget {
-            position: *p,
-            orientation,
-        })
-        .collect();
-    let seed: Vec<f64> = if chain.dof() == 7 {
+    let rest: Vec<f64> = if chain.dof() == 7 {
         sawyer::NEUTRAL.to_vec()
     } else {
         vec![0.0; chain.dof()]
     };
-    let opts = lfd_kinematics::IkOptions {
-        rest: Some(seed.clone()),
-        ..Default::default()
-    };
-    let sols = chain
-        .ik_path(&ik_targets, &seed, &opts)
-        .map_err(|e| format!("whole-arm check: {e}"))?;
-    let mut best = (f64::INFINITY, String::new());
-    for s in &sols {
-        for link in chain.collision_shapes(&s.q).map_err(|e| e.to_string())? {
-            for (pose, shape) in &shapes {
-                let d = lfd_kinematics::signed_distance(&link.pose, &link.shape, pose, shape)
-                    .map_err(|e| e.to_string())?;
-                if d < best.0 {
-                    best = (d, link.link.clone());
-                }
-            }
-        }
-    }
-    Ok(best)
+    WholeArm::new(chain, frame, rest).map_err(|e| format!("robot binding: {e}"))
 }
 
 #[cfg(test)]
@@ -420,8 +217,10 @@ mod tests {
     }
 
     #[test]
-    fn whole_arm_check_finds_the_closest_link() {
-        let b = binding(Some(([0.6, 0.0, 0.0], 0.0)));
+    fn whole_arm_plan_names_the_closest_link() {
+        use lfd_plan::whole_arm::ArmMode;
+        use lfd_plan::{Obstacle, Shape, Waypoint};
+        let arm = whole_arm_for(&binding(Some(([0.6, 0.0, 0.0], 0.0))), 2).unwrap();
         let traj: Vec<Waypoint> = (0..20)
             .map(|i| Waypoint {
                 t: i as f64 * 0.1,
@@ -436,9 +235,18 @@ mod tests {
                 radius: 0.05,
             },
         };
-        let (d, link) = whole_arm_check(&b, 2, &traj, std::slice::from_ref(&far)).unwrap();
-        assert!(d > 0.3 && !link.is_empty(), "{d} {link}");
-        // A disc right beside the path: the hand (3.5 cm radius) hits it though a 4 mm tool would not.
+        let p = arm
+            .plan(
+                &traj,
+                std::slice::from_ref(&far),
+                &[],
+                0.001,
+                ArmMode::Plain,
+            )
+            .unwrap();
+        assert!(p.success && p.min_clearance > 0.3, "{p:?}");
+        assert_eq!(p.points.len(), 20);
+        // A disc right beside the path: the wrist hits it though a 4 mm tool would not.
         let near = Obstacle {
             id: "near".into(),
             shape: Shape::Sphere {
@@ -446,10 +254,22 @@ mod tests {
                 radius: 0.02,
             },
         };
-        let (d, link) = whole_arm_check(&b, 2, &traj, &[far, near]).unwrap();
-        assert!(d < 0.0, "{d} {link}");
-        assert!(link.starts_with("right_"), "{link}");
-        let (d, _) = whole_arm_check(&b, 2, &traj, &[]).unwrap();
-        assert!(d.is_infinite());
+        let p = arm
+            .plan(&traj, &[far, near], &[], 0.001, ArmMode::Plain)
+            .unwrap();
+        assert!(!p.success && p.min_clearance < 0.0, "{p:?}");
+        assert!(p.worst_link.starts_with("right_"), "{}", p.worst_link);
+        assert_eq!(p.worst_obstacle, "near");
+        let reason = p.reason.unwrap();
+        assert!(
+            reason.contains(&p.worst_link) && reason.contains("near"),
+            "{reason}"
+        );
+        // A 2-D skill needs the binding's table frame.
+        assert!(
+            whole_arm_for(&binding(None), 2)
+                .unwrap_err()
+                .contains("table")
+        );
     }
 }

@@ -95,6 +95,7 @@ fn scene() -> Scenario {
         components: 3,
         obstacles: vec![pb::Obstacle {
             id: "o1".into(),
+            height: None,
             shape: Some(pb::obstacle::Shape::Sphere(pb::Sphere {
                 center: vec![0.15, 0.05],
                 radius: 0.01,

@@ -172,6 +172,7 @@ async fn prometheus_scrapes_request_counters_and_histograms_that_move() {
     let failing = pb::ReproduceRequest {
         obstacles: vec![pb::Obstacle {
             id: "on-goal".into(),
+            height: None,
             shape: Some(pb::obstacle::Shape::Sphere(pb::Sphere {
                 center: end[1..].to_vec(),
                 radius: 0.03,

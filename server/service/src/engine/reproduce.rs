@@ -1,11 +1,12 @@
 //! Reproduce: the trained model from the cache (or the store), planning on
-//! the blocking pool bounded by the planning slots, the optional whole-arm check.
+//! the blocking pool bounded by the planning slots, the optional whole-arm plan.
 use std::collections::HashMap;
 use std::panic::AssertUnwindSafe;
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, OnceLock};
 use std::time::Instant;
 
 use lfd_learn::TrainedModel;
+use lfd_plan::whole_arm::{ArmError, ArmMode, WholeArm, apply_to_verification};
 use lfd_store::{RobotBinding, SkillHead};
 
 use super::cancel::panic_message;
@@ -18,8 +19,20 @@ use crate::names;
 pub(crate) struct CachedModel {
     model: Arc<TrainedModel>,
     train_seconds: f64,
-    #[allow(dead_code)] // used by the whole-arm check (robot.rs)
     robot: Option<RobotBinding>,
+    /// The binding's whole-arm planner, built on first use.
+    arm: OnceLock<Result<Arc<WholeArm>, String>>,
+}
+
+impl CachedModel {
+    fn whole_arm(&self, dimension: usize) -> Option<Result<Arc<WholeArm>, String>> {
+        let robot = self.robot.as_ref()?;
+        Some(
+            self.arm
+                .get_or_init(|| crate::robot::whole_arm_for(robot, dimension).map(Arc::new))
+                .clone(),
+        )
+    }
 }
 
 /// Skill id, creation time (a re-created skill never hits an old entry), revision.
@@ -38,16 +51,28 @@ impl Engine {
         let mut params = req.params;
         split_flat_hulls(&mut params.obstacles, model.dim)?;
         validate_reproduce(&params, model.dim, &self.inner.limits)?;
-        let model_dim = model.dim;
-        if req.whole_arm && cached.robot.is_none() {
-            return Err(EngineError::FailedPrecondition(format!(
-                "skill {} has no robot binding; whole_arm checks need one (set `robot` at CreateSkill)",
-                head.id
-            )));
+        if req.heights.iter().any(Option::is_some) && !req.whole_arm {
+            return Err(EngineError::InvalidArgument(
+                "obstacle height is for whole-arm requests (set whole_arm)".into(),
+            ));
         }
-        // Whole-arm check (crate::robot): the obstacles are kept for after planning.
-        let arm_request = if req.whole_arm {
-            cached.robot.clone().map(|r| (r, params.obstacles.clone()))
+        // Whole-arm planning (lfd_plan::whole_arm) after the task-space plan.
+        let arm = if req.whole_arm {
+            match cached.whole_arm(model.dim) {
+                None => {
+                    return Err(EngineError::FailedPrecondition(format!(
+                        "skill {} has no robot binding; whole_arm requests need one (set `robot` at CreateSkill)",
+                        head.id
+                    )));
+                }
+                Some(Err(e)) => return Err(EngineError::FailedPrecondition(e)),
+                Some(Ok(a)) => {
+                    // Bad obstacles for the arm are refused before planning.
+                    a.obstacles(&params.obstacles, &req.heights)
+                        .map_err(arm_error)?;
+                    Some((a, req.heights.clone()))
+                }
+            }
         } else {
             None
         };
@@ -67,12 +92,31 @@ impl Engine {
         let result = tokio::task::spawn_blocking(move || {
             let _permit = permit;
             let _entered = planning.enter();
-            std::panic::catch_unwind(AssertUnwindSafe(|| lfd_plan::reproduce(&model, &params)))
+            std::panic::catch_unwind(AssertUnwindSafe(|| {
+                let mut r = lfd_plan::reproduce(&model, &params)?;
+                let plan = match &arm {
+                    Some((a, heights)) => {
+                        let p = a
+                            .plan(
+                                &r.trajectory,
+                                &params.obstacles,
+                                heights,
+                                params.margin,
+                                ArmMode::Avoid,
+                            )
+                            .map_err(arm_error)?;
+                        apply_to_verification(&mut r.verification, &p);
+                        Some(p)
+                    }
+                    None => None,
+                };
+                Ok::<_, EngineError>((r, plan))
+            }))
         })
         .await
         .map_err(|e| EngineError::Internal(format!("planning task failed: {e}")))?;
         let reproduce_seconds = started.elapsed().as_secs_f64();
-        let reproduction = match result {
+        let (reproduction, arm) = match result {
             Ok(r) => r?,
             Err(p) => {
                 return Err(EngineError::Internal(format!(
@@ -84,18 +128,6 @@ impl Engine {
         if let Some(m) = &self.inner.metrics {
             m.reproduction(&reproduction.verification, reproduce_seconds);
         }
-        let arm = match arm_request {
-            Some((robot, obstacles)) => Some(
-                crate::robot::whole_arm_check(
-                    &robot,
-                    model_dim,
-                    &reproduction.trajectory,
-                    &obstacles,
-                )
-                .map_err(EngineError::FailedPrecondition)?,
-            ),
-            None => None,
-        };
         Ok(ReproduceOutcome {
             reproduction,
             arm,
@@ -143,6 +175,7 @@ impl Engine {
             model: Arc::new(model),
             train_seconds: record.train_seconds,
             robot: record.robot,
+            arm: OnceLock::new(),
         });
         let mut cache = self.inner.cache.lock().unwrap_or_else(|p| p.into_inner());
         if cache.len() >= self.inner.limits.model_cache_entries.max(1)
@@ -152,5 +185,14 @@ impl Engine {
         }
         cache.insert(key, entry.clone());
         Ok(entry)
+    }
+}
+
+/// Whole-arm errors: a bad obstacle is the caller's input, an unreachable path
+/// a precondition of the skill's binding.
+fn arm_error(e: ArmError) -> EngineError {
+    match e {
+        ArmError::InvalidObstacle { .. } => EngineError::InvalidArgument(e.to_string()),
+        ArmError::Unreachable(_) => EngineError::FailedPrecondition(e.to_string()),
     }
 }

@@ -116,8 +116,8 @@ pub struct TrainOutcome {
 pub struct ReproduceOutcome {
     /// The planner's answer.
     pub reproduction: Reproduction,
-    /// Whole-arm check (when asked): smallest link-to-obstacle distance and the link.
-    pub arm: Option<(f64, String)>,
+    /// Whole-arm plan (when asked): the joint trajectory and per-link clearances.
+    pub arm: Option<lfd_plan::whole_arm::ArmPlan>,
     /// Revision of the skill used.
     pub revision: u64,
     /// Training time of the model, seconds.
@@ -135,8 +135,11 @@ pub struct ReproduceRequest {
     pub revision: u64,
     /// Planner parameters (`steps` must be 2..=max_steps; the caller applies defaults).
     pub params: ReproduceParams,
-    /// Also check every robot link (skills with a robot binding).
+    /// Also plan the robot's joints keeping every link clear (skills with a robot binding).
     pub whole_arm: bool,
+    /// Whole-arm requests of 2-D skills: each obstacle's height above the
+    /// table (parallel to `params.obstacles`; missing = the default height).
+    pub heights: Vec<Option<f64>>,
 }
 
 /// Lifecycle state of a skill revision.
