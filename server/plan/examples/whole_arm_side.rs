@@ -1,4 +1,4 @@
-//! Side view of the Sawyer along a table sweep beside a tall box, plain IK
+//! Front view of the Sawyer along a table sweep beside a tall box, plain IK
 //! ("before") and the null-space avoidance ("after"), as one SVG:
 //! `cargo run --release -p lfd-plan --example whole_arm_side -- OUT.svg`.
 //! Prints the clearances and the planning time.
@@ -28,9 +28,10 @@ fn path() -> Vec<Waypoint> {
         .collect()
 }
 
-/// Projection onto the view plane: horizontal = base x, vertical = base z.
+/// Projection onto the view plane, looking along the base x axis from the
+/// front: horizontal = base −y, vertical = base z.
 fn proj(p: &Vector3<f64>) -> (f64, f64) {
-    (p.x, p.z)
+    (-p.y, p.z)
 }
 
 struct View {
@@ -74,14 +75,11 @@ fn draw_arm(svg: &mut String, arm: &WholeArm, q: &[f64], v: &View, colour: &str,
 }
 
 fn panel(svg: &mut String, arm: &WholeArm, plan: &ArmPlan, v: &View, title: &str, colour: &str) {
-    // The box, seen from the side: x extent by height.
-    let (bx0, bz0) = v.px((
-        TABLE[0] + BOX_CENTER[0] - BOX_HALF[0],
-        TABLE[2] + BOX_HEIGHT,
-    ));
-    let (bx1, bz1) = v.px((TABLE[0] + BOX_CENTER[0] + BOX_HALF[0], TABLE[2]));
-    let (tx0, ty) = v.px((-0.1, TABLE[2]));
-    let (tx1, _) = v.px((1.0, TABLE[2]));
+    // The box, seen from the front: y extent by height.
+    let (bx0, bz0) = v.px((-(TABLE[1] + BOX_CENTER[1] + BOX_HALF[1]), TABLE[2] + BOX_HEIGHT));
+    let (bx1, bz1) = v.px((-(TABLE[1] + BOX_CENTER[1] - BOX_HALF[1]), TABLE[2]));
+    let (tx0, ty) = v.px((-0.45, TABLE[2]));
+    let (tx1, _) = v.px((0.45, TABLE[2]));
     let _ = write!(
         svg,
         r##"<line x1="{tx0:.1}" y1="{ty:.1}" x2="{tx1:.1}" y2="{ty:.1}" stroke="#444" stroke-width="2"/><rect x="{bx0:.1}" y="{bz0:.1}" width="{:.1}" height="{:.1}" fill="#d62728" fill-opacity="0.35" stroke="#d62728"/>"##,
@@ -93,7 +91,7 @@ fn panel(svg: &mut String, arm: &WholeArm, plan: &ArmPlan, v: &View, title: &str
             draw_arm(svg, arm, &p.positions, v, colour, 0.12);
         }
     }
-    let (lx, ly) = v.px((-0.1, 0.95));
+    let (lx, ly) = v.px((-0.45, 0.85));
     let _ = write!(
         svg,
         r##"<text x="{lx:.1}" y="{ly:.1}" font-size="15" fill="#222">{title}</text><text x="{lx:.1}" y="{:.1}" font-size="13" fill="#222">closest link {} at {:.1} mm from the box{}</text>"##,
@@ -159,7 +157,7 @@ fn main() {
         &arm,
         &before,
         &View {
-            x0: 60.0,
+            x0: 250.0,
             y0: 470.0,
             scale,
         },
@@ -171,7 +169,7 @@ fn main() {
         &arm,
         &after,
         &View {
-            x0: 560.0,
+            x0: 750.0,
             y0: 470.0,
             scale,
         },
@@ -180,7 +178,7 @@ fn main() {
     );
     let _ = write!(
         svg,
-        r##"<text x="20" y="510" font-size="12" fill="#555">Side view (base x to the right, z up) of the Sawyer's collision primitives at every 40th of 200 waypoints; tool path on the table, box {:.2} m tall, margin {:.0} mm.</text></svg>"##,
+        r##"<text x="20" y="510" font-size="12" fill="#555">Front view (looking along the base x axis; base −y to the right, z up) of the Sawyer's collision primitives at every 40th of 200 waypoints; tool path on the table, box {:.2} m tall, margin {:.0} mm.</text></svg>"##,
         BOX_HEIGHT,
         MARGIN * 1e3
     );
