@@ -25,7 +25,8 @@ pub fn load(path: &Path, dim: usize) -> anyhow::Result<Vec<pb::Obstacle>> {
 }
 
 /// Parses an obstacles document (object or bare array) for dimension `dim`.
-pub fn parse(
+#[cfg(test)]
+fn parse(
     file: &str,
     text: &str,
     dim: usize,

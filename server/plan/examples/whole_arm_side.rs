@@ -76,7 +76,10 @@ fn draw_arm(svg: &mut String, arm: &WholeArm, q: &[f64], v: &View, colour: &str,
 
 fn panel(svg: &mut String, arm: &WholeArm, plan: &ArmPlan, v: &View, title: &str, colour: &str) {
     // The box, seen from the front: y extent by height.
-    let (bx0, bz0) = v.px((-(TABLE[1] + BOX_CENTER[1] + BOX_HALF[1]), TABLE[2] + BOX_HEIGHT));
+    let (bx0, bz0) = v.px((
+        -(TABLE[1] + BOX_CENTER[1] + BOX_HALF[1]),
+        TABLE[2] + BOX_HEIGHT,
+    ));
     let (bx1, bz1) = v.px((-(TABLE[1] + BOX_CENTER[1] - BOX_HALF[1]), TABLE[2]));
     let (tx0, ty) = v.px((-0.45, TABLE[2]));
     let (tx1, _) = v.px((0.45, TABLE[2]));
