@@ -101,6 +101,10 @@ pub(crate) struct DualQp {
     slot: Vec<usize>,
     cols: Vec<Vec<f64>>,
     used: usize,
+    /// Column slots of each constraint's waypoints.
+    slots: Vec<[usize; 2]>,
+    /// Whether row and column i of `m` are filled.
+    have: Vec<bool>,
     m: Vec<f64>,
     chol: Vec<f64>,
     z: Vec<f64>,
@@ -129,6 +133,8 @@ impl DualQp {
             slot: vec![usize::MAX; n],
             cols: Vec::new(),
             used: 0,
+            slots: Vec::new(),
+            have: Vec::new(),
             m: Vec::new(),
             chol: Vec::new(),
             z: Vec::new(),
@@ -155,6 +161,42 @@ impl DualQp {
         self.used - 1
     }
 
+    /// M_ik = (aᵢ·a_k) Σ_t Σ_u c_t c_u G[p_t, p_u], always evaluated with
+    /// i ≥ k so that M is exactly symmetric.
+    fn entry(&self, cons: &[Constraint], i: usize, k: usize) -> f64 {
+        let (i, k) = if i >= k { (i, k) } else { (k, i) };
+        let mut g = 0.0;
+        for t in 0..2 {
+            let ct = cons[i].terms[t].1;
+            if ct == 0.0 {
+                continue;
+            }
+            let col = &self.cols[self.slots[i][t]];
+            for (pu, cu) in cons[k].terms {
+                if cu != 0.0 {
+                    g += ct * cu * col[pu];
+                }
+            }
+        }
+        cons[i].a.dot(&cons[k].a) * g
+    }
+
+    /// Fills row and column k of M (the diagonal is already there).
+    fn ensure(&mut self, cons: &[Constraint], k: usize) {
+        if self.have[k] {
+            return;
+        }
+        let m = cons.len();
+        for i in 0..m {
+            if i != k {
+                let v = self.entry(cons, i, k);
+                self.m[i * m + k] = v;
+                self.m[k * m + i] = v;
+            }
+        }
+        self.have[k] = true;
+    }
+
     /// Solves the QP; writes the displacements (unknown index × 3) to `e`.
     pub(crate) fn solve(
         &mut self,
@@ -164,7 +206,7 @@ impl DualQp {
         tol: f64,
     ) -> QpStatus {
         let m = cons.len();
-        let mut slots = Vec::with_capacity(m);
+        self.slots.clear();
         for c in cons {
             let s0 = self.column(c.terms[0].0);
             let s1 = if c.terms[1].1 != 0.0 {
@@ -172,35 +214,19 @@ impl DualQp {
             } else {
                 usize::MAX
             };
-            slots.push([s0, s1]);
+            self.slots.push([s0, s1]);
         }
-        // M = A G Aᵀ
+        // M = A G Aᵀ: the diagonal now, a column when its constraint first
+        // enters the free set (most constraints never do)
         self.m.clear();
         self.m.resize(m * m, 0.0);
+        self.have.clear();
+        self.have.resize(m, false);
         let mut diag_max: f64 = 0.0;
         for i in 0..m {
-            for k in 0..=i {
-                let mut g = 0.0;
-                for t in 0..2 {
-                    let (pt, ct) = cons[i].terms[t];
-                    if ct == 0.0 {
-                        continue;
-                    }
-                    let col = &self.cols[slots[i][t]];
-                    for u in 0..2 {
-                        let (pu, cu) = cons[k].terms[u];
-                        if cu == 0.0 {
-                            continue;
-                        }
-                        let _ = pt;
-                        g += ct * cu * col[pu];
-                    }
-                }
-                let v = cons[i].a.dot(&cons[k].a) * g;
-                self.m[i * m + k] = v;
-                self.m[k * m + i] = v;
-            }
-            diag_max = diag_max.max(self.m[i * m + i]);
+            let v = self.entry(cons, i, i);
+            self.m[i * m + i] = v;
+            diag_max = diag_max.max(v);
         }
         // a tiny ridge keeps dependent constraints (neighbouring points with
         // nearly equal normals) factorable without changing the answer
@@ -225,7 +251,7 @@ impl DualQp {
                 if ct == 0.0 {
                     continue;
                 }
-                let col = &self.cols[slots[i][t]];
+                let col = &self.cols[self.slots[i][t]];
                 let f = c.a * (yi * ct);
                 for (j, g) in col.iter().enumerate() {
                     e[j] += f * *g;
@@ -265,6 +291,7 @@ impl DualQp {
         // warm start: the flagged set, shrunk until its solution is positive
         for i in 0..m {
             if warm.get(i).copied().unwrap_or(false) {
+                self.ensure(cons, i);
                 free.push(i);
             }
         }
@@ -311,6 +338,7 @@ impl DualQp {
                 }
             }
             let Some(add) = best else { break };
+            self.ensure(cons, add);
             free.push(add);
             in_free[add] = true;
             if !self.append_free(&free) {
