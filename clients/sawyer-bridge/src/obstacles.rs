@@ -26,11 +26,7 @@ pub fn load(path: &Path, dim: usize) -> anyhow::Result<Vec<pb::Obstacle>> {
 
 /// Parses an obstacles document (object or bare array) for dimension `dim`.
 #[cfg(test)]
-fn parse(
-    file: &str,
-    text: &str,
-    dim: usize,
-) -> Result<Vec<Obstacle>, lfd_scenario::ScenarioError> {
+fn parse(file: &str, text: &str, dim: usize) -> Result<Vec<Obstacle>, lfd_scenario::ScenarioError> {
     Ok(parse_with_heights(file, text, dim)?.0)
 }
 

@@ -580,6 +580,7 @@ impl App {
                     revision: rec.revision,
                     params: ReproduceParams::default(),
                     whole_arm: false,
+                    heights: vec![],
                 })
                 .await?;
             waypoints_json(&out.reproduction.reference)
@@ -635,6 +636,7 @@ impl App {
                     confidence: b.confidence.unwrap_or(d.confidence),
                 },
                 whole_arm: false,
+                heights: vec![],
             })
             .await?;
         let mut v = lfd_scenario::reproduction_json(
