@@ -5,7 +5,13 @@
 //!   sample, no alignment, K = `train.components` or 6, full covariances,
 //!   ridge 1e-6, k-means++ seeding, tolerance 1e-3 on the mean
 //!   log-likelihood gain, at most 100 iterations), median wall time.
-//! - `gmr`: conditional mean and covariance (Eq. 5-7) at `steps` phases.
+//!   Also the EM cost per iteration and per sample-component (from the
+//!   iteration callbacks, so the k-means start is excluded).
+//! - `sweep` (with `--sweep`): the BIC sweep K = 1..10 over the fit workload's
+//!   rows (textbook BIC on the rows, n_eff = n), total wall time.
+//! - `gmr`: conditional mean and covariance (Eq. 5-7) at `steps` phases, as
+//!   nalgebra results (`regress_phase`) and into flat buffers
+//!   (`regress_phase_into`).
 //! - `reproduce`: the whole planner (`lfd_plan::reproduce`: GMR, adjustment,
 //!   APF, verification), no RPC.
 //! - `rpc`: `Reproduce` over loopback gRPC against an in-process server on
@@ -41,6 +47,9 @@ pub struct BenchArgs {
     /// Skip the RPC measurement.
     #[arg(long)]
     pub no_rpc: bool,
+    /// Also time the BIC sweep K = 1..10 over the fit workload's rows.
+    #[arg(long)]
+    pub sweep: bool,
 }
 
 /// Median of durations, seconds.
@@ -102,23 +111,42 @@ pub async fn run(a: &BenchArgs, ui: &Ui) -> Result<Value> {
         repeats
     ));
     let mut times = Vec::new();
+    let mut iter_times = Vec::new();
     let mut last = None;
     for _ in 0..repeats {
+        let mut stamps = Vec::with_capacity(params.max_iter);
         let t0 = Instant::now();
         let r = params
-            .fit(&rows, &mut |_, _| {})
+            .fit(&rows, &mut |_, _| stamps.push(Instant::now()))
             .context("fit workload failed")?;
         times.push(t0.elapsed().as_secs_f64());
+        if stamps.len() >= 2 {
+            let span = (stamps[stamps.len() - 1] - stamps[0]).as_secs_f64();
+            iter_times.push(span / (stamps.len() - 1) as f64);
+        }
         last = Some(r.1);
     }
     let fit_report = last.expect("at least one repeat");
+    let em_iter_s = median(&mut iter_times);
     let fit = json!({
         "median_s": median(&mut times),
         "iterations": fit_report.iterations,
         "mean_log_likelihood": fit_report.mean_log_likelihood,
         "samples": fit_report.samples,
         "components": k,
+        "em_iteration_s": em_iter_s,
+        "em_ns_per_sample_component": em_iter_s * 1e9 / (fit_report.samples * k) as f64,
     });
+    let sweep = if a.sweep {
+        ui.line(format!(
+            "bench: BIC sweep K=1..10 on {} samples x {} repeats",
+            rows.len(),
+            repeats
+        ));
+        Some(bench_sweep(&rows, &params, repeats)?)
+    } else {
+        None
+    };
 
     // gmr, on the skill trained as the scenario says
     let demos = sc.demonstrations()?;
@@ -127,13 +155,24 @@ pub async fn run(a: &BenchArgs, ui: &Ui) -> Result<Value> {
     let steps = sc.steps.max(2);
     let phases: Vec<f64> = (0..steps).map(|i| i as f64 / (steps - 1) as f64).collect();
     let mut times = Vec::new();
+    let mut flat_times = Vec::new();
+    let (mut means, mut covs) = (Vec::new(), Vec::new());
     for _ in 0..repeats.max(5) {
         let t0 = Instant::now();
         let c = model.gmm.regress_phase(&phases);
         times.push(t0.elapsed().as_secs_f64());
         std::hint::black_box(c);
+        let t0 = Instant::now();
+        model.gmm.regress_phase_into(&phases, &mut means, &mut covs);
+        flat_times.push(t0.elapsed().as_secs_f64());
+        std::hint::black_box((&means, &covs));
     }
-    let gmr = json!({"median_s": median(&mut times), "points": steps});
+    let gmr = json!({
+        "median_s": median(&mut times),
+        "flat_median_s": median(&mut flat_times),
+        "points": steps,
+        "components": model.gmm.n_components(),
+    });
 
     // reproduce, no RPC
     let rp = sc.reproduce_params(lfd_plan::Method::Adaptive);
@@ -147,6 +186,9 @@ pub async fn run(a: &BenchArgs, ui: &Ui) -> Result<Value> {
     let reproduce = json!({"median_s": median(&mut times), "obstacles": sc.obstacles.len()});
 
     let mut out = json!({"fit": fit, "gmr": gmr, "reproduce": reproduce});
+    if let Some(sw) = sweep {
+        out["sweep"] = sw;
+    }
     if !a.no_rpc {
         let (rpc, empty) = bench_rpc(&sc, a, ui).await?;
         out["rpc"] = rpc;
@@ -154,6 +196,54 @@ pub async fn run(a: &BenchArgs, ui: &Ui) -> Result<Value> {
     }
     out["scenario"] = json!(sc.name);
     Ok(out)
+}
+
+/// The BIC sweep K = 1..10 over `rows` (each K fitted as the fit workload
+/// with that K; K beyond the distinct rows ends the sweep), repeated;
+/// median total time, the table of the last repeat and the K chosen.
+fn bench_sweep(rows: &[Vec<f64>], base: &GmmParams, repeats: usize) -> Result<Value> {
+    let dim = rows.first().map_or(0, Vec::len);
+    let mut times = Vec::new();
+    let mut table = Vec::new();
+    for _ in 0..repeats {
+        table.clear();
+        let t0 = Instant::now();
+        for k in 1..=10 {
+            let params = GmmParams {
+                n_components: k,
+                ..base.clone()
+            };
+            let (_, rep) = match params.fit(rows, &mut |_, _| {}) {
+                Ok(r) => r,
+                Err(lfd_learn::LearnError::InvalidParameter {
+                    name: "components", ..
+                }) if k > 1 => break,
+                Err(e) => return Err(e).context("sweep fit failed"),
+            };
+            table.push(lfd_learn::select::score(
+                k,
+                dim,
+                rep.log_likelihood,
+                rep.samples,
+                rep.samples as f64,
+                rep.iterations,
+                rep.converged,
+            ));
+        }
+        times.push(t0.elapsed().as_secs_f64());
+    }
+    let best = lfd_learn::select::choose(&table, lfd_learn::Criterion::Bic);
+    Ok(json!({
+        "median_s": median(&mut times),
+        "best_k": best,
+        "samples": rows.len(),
+        "table": table.iter().map(|s| json!({
+            "components": s.components,
+            "log_likelihood": s.log_likelihood,
+            "bic": s.bic,
+            "iterations": s.iterations,
+        })).collect::<Vec<_>>(),
+    }))
 }
 
 async fn bench_rpc(sc: &crate::scen::Scenario, a: &BenchArgs, ui: &Ui) -> Result<(Value, Value)> {
@@ -246,9 +336,26 @@ pub fn table(v: &Value) -> String {
         fmt_s(&v["fit"]["median_s"])
     ));
     s.push_str(&format!(
-        "| GMR at {} points | {} |\n",
+        "| EM iteration ({:.2} ns per sample-component) | {} |\n",
+        v["fit"]["em_ns_per_sample_component"]
+            .as_f64()
+            .unwrap_or(f64::NAN),
+        fmt_s(&v["fit"]["em_iteration_s"])
+    ));
+    if v.get("sweep").is_some() {
+        s.push_str(&format!(
+            "| BIC sweep K=1..10 ({} samples, BIC chooses K={}) | {} |\n",
+            v["sweep"]["samples"],
+            v["sweep"]["best_k"],
+            fmt_s(&v["sweep"]["median_s"])
+        ));
+    }
+    s.push_str(&format!(
+        "| GMR at {} points, K={} (nalgebra results / flat buffers) | {} / {} |\n",
         v["gmr"]["points"],
-        fmt_s(&v["gmr"]["median_s"])
+        v["gmr"]["components"],
+        fmt_s(&v["gmr"]["median_s"]),
+        fmt_s(&v["gmr"]["flat_median_s"])
     ));
     s.push_str(&format!(
         "| reproduce, {} obstacles, no RPC | {} |\n",

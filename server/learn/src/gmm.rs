@@ -13,6 +13,7 @@
 //! from [`GmmParams::seed`] (restart `r` uses stream `r`), so a fit is
 //! bit-for-bit reproducible.
 use crate::LearnError;
+use crate::fused::{EmState, Fused};
 use crate::linalg::{LN_2PI, chol_logdet, cholesky_in_place, log_sum_exp, mahalanobis_sq};
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
@@ -499,28 +500,44 @@ impl GmmParams {
         )
     }
 
-    /// The EM loop proper, from an initial parameter set.
+    /// The EM loop proper, from an initial parameter set: the fused
+    /// const-generic pass for D <= 4, the general one above.
     fn em(
         &self,
         x: &[f64],
         n: usize,
         d: usize,
-        mut st: EmState,
+        st: EmState,
         on_iter: &mut dyn FnMut(usize, f64),
     ) -> Result<(Gmm, FitReport), LearnError> {
         let k = st.weights.len();
-        let mut resp = vec![0.0; n * k];
-        let mut point_ll = vec![0.0; n];
-        let mut prep = st.prepare(d, self.reg_covar)?;
-        let mut ll = e_step(&prep, x, n, &mut resp, &mut point_ll);
+        match d {
+            1 => self.em_loop(Fused::<1>::new(x, n, k), n, d, st, on_iter),
+            2 => self.em_loop(Fused::<2>::new(x, n, k), n, d, st, on_iter),
+            3 => self.em_loop(Fused::<3>::new(x, n, k), n, d, st, on_iter),
+            4 => self.em_loop(Fused::<4>::new(x, n, k), n, d, st, on_iter),
+            _ => self.em_loop(General::new(x, n, d, k), n, d, st, on_iter),
+        }
+    }
+
+    fn em_loop<E: Engine>(
+        &self,
+        mut eng: E,
+        n: usize,
+        d: usize,
+        mut st: EmState,
+        on_iter: &mut dyn FnMut(usize, f64),
+    ) -> Result<(Gmm, FitReport), LearnError> {
+        eng.prepare(&mut st, self.reg_covar)?;
+        let mut ll = eng.pass();
         let mut prev = ll / n as f64;
         let mut iterations = 0;
         let mut converged = false;
         let mut reseeded = 0;
         for it in 1..=self.max_iter {
-            reseeded += m_step(x, n, d, k, &resp, &point_ll, self.reg_covar, &mut st);
-            prep = st.prepare(d, self.reg_covar)?;
-            ll = e_step(&prep, x, n, &mut resp, &mut point_ll);
+            reseeded += eng.m_step(&mut st, self.reg_covar);
+            eng.prepare(&mut st, self.reg_covar)?;
+            ll = eng.pass();
             if !ll.is_finite() {
                 return Err(LearnError::Numerical(format!(
                     "log-likelihood became {ll} at EM iteration {it}; scale the data or raise reg_covar"
@@ -550,26 +567,88 @@ impl GmmParams {
     }
 }
 
-/// Number of distinct rows (bitwise, with -0.0 == 0.0).
-fn count_distinct(data: &[Vec<f64>]) -> usize {
-    let mut keys: Vec<Vec<u64>> = data
-        .iter()
-        .map(|r| {
-            r.iter()
-                .map(|v| if *v == 0.0 { 0 } else { v.to_bits() })
-                .collect()
-        })
-        .collect();
-    keys.sort_unstable();
-    keys.dedup();
-    keys.len()
+/// One EM implementation: constants from the parameters, a pass over the
+/// data (E-step, returns the total log-likelihood), an M-step into the
+/// parameters (returns the number of re-seeded components).
+trait Engine {
+    fn prepare(&mut self, st: &mut EmState, reg: f64) -> Result<(), LearnError>;
+    fn pass(&mut self) -> f64;
+    fn m_step(&mut self, st: &mut EmState, reg: f64) -> usize;
 }
 
-/// Mixture parameters in flat form during EM.
-struct EmState {
-    weights: Vec<f64>,
-    means: Vec<f64>,
-    covs: Vec<f64>,
+impl<const D: usize> Engine for Fused<D> {
+    fn prepare(&mut self, st: &mut EmState, reg: f64) -> Result<(), LearnError> {
+        Fused::prepare(self, st, reg)
+    }
+    fn pass(&mut self) -> f64 {
+        Fused::pass(self)
+    }
+    fn m_step(&mut self, st: &mut EmState, reg: f64) -> usize {
+        Fused::m_step(self, st, reg)
+    }
+}
+
+/// The general-dimension EM: separate E-step (responsibilities stored, n x k)
+/// and M-step passes.
+struct General {
+    x: Vec<f64>,
+    n: usize,
+    d: usize,
+    k: usize,
+    resp: Vec<f64>,
+    point_ll: Vec<f64>,
+    prep: Option<Prepared>,
+}
+
+impl General {
+    fn new(x: &[f64], n: usize, d: usize, k: usize) -> Self {
+        General {
+            x: x.to_vec(),
+            n,
+            d,
+            k,
+            resp: vec![0.0; n * k],
+            point_ll: vec![0.0; n],
+            prep: None,
+        }
+    }
+}
+
+impl Engine for General {
+    fn prepare(&mut self, st: &mut EmState, reg: f64) -> Result<(), LearnError> {
+        self.prep = Some(st.prepare(self.d, reg)?);
+        Ok(())
+    }
+    fn pass(&mut self) -> f64 {
+        let p = self.prep.as_ref().expect("prepared before the pass");
+        e_step(p, &self.x, self.n, &mut self.resp, &mut self.point_ll)
+    }
+    fn m_step(&mut self, st: &mut EmState, reg: f64) -> usize {
+        m_step(
+            &self.x,
+            self.n,
+            self.d,
+            self.k,
+            &self.resp,
+            &self.point_ll,
+            reg,
+            st,
+        )
+    }
+}
+
+/// Number of distinct rows (bitwise, with -0.0 == 0.0).
+fn count_distinct(data: &[Vec<f64>]) -> usize {
+    let d = data.first().map_or(0, Vec::len);
+    let keys: Vec<u64> = data
+        .iter()
+        .flatten()
+        .map(|v| if *v == 0.0 { 0 } else { v.to_bits() })
+        .collect();
+    let row = |i: usize| &keys[i * d..(i + 1) * d];
+    let mut order: Vec<usize> = (0..data.len()).collect();
+    order.sort_unstable_by(|&a, &b| row(a).cmp(row(b)));
+    1 + order.windows(2).filter(|w| row(w[0]) != row(w[1])).count()
 }
 
 impl EmState {
@@ -733,13 +812,33 @@ fn m_step(
 }
 
 /// k-means++ seeding followed by Lloyd iterations; returns a hard label per sample.
+///
+/// The data are held as columns and every distance pass runs over all samples
+/// for one centre (`|x_i - c|^2` summed coordinate by coordinate, in order),
+/// so the loops vectorise; ties go to the lowest centre index.
 fn kmeans_init(x: &[f64], n: usize, d: usize, k: usize, rng: &mut ChaCha8Rng) -> Vec<usize> {
-    let dist2 =
-        |i: usize, c: &[f64]| -> f64 { (0..d).map(|j| (x[i * d + j] - c[j]).powi(2)).sum() };
+    let cols: Vec<f64> = (0..d)
+        .flat_map(|j| (0..n).map(move |i| x[i * d + j]))
+        .collect();
+    // dist[i] = |x_i - c|^2.
+    let dist_to = |c: &[f64], dist: &mut [f64]| {
+        for (o, &v) in dist.iter_mut().zip(&cols[..n]) {
+            let t = v - c[0];
+            *o = t * t;
+        }
+        for j in 1..d {
+            for (o, &v) in dist.iter_mut().zip(&cols[j * n..(j + 1) * n]) {
+                let t = v - c[j];
+                *o += t * t;
+            }
+        }
+    };
+    let mut dist = vec![0.0; n];
     let mut centres = Vec::with_capacity(k * d);
     let first = rng.random_range(0..n);
     centres.extend_from_slice(&x[first * d..(first + 1) * d]);
-    let mut closest: Vec<f64> = (0..n).map(|i| dist2(i, &centres[0..d])).collect();
+    let mut closest = vec![0.0; n];
+    dist_to(&centres[0..d], &mut closest);
     for _c in 1..k {
         let total: f64 = closest.iter().sum();
         let pick = if total > 0.0 {
@@ -760,36 +859,36 @@ fn kmeans_init(x: &[f64], n: usize, d: usize, k: usize, rng: &mut ChaCha8Rng) ->
         };
         let start = centres.len();
         centres.extend_from_slice(&x[pick * d..(pick + 1) * d]);
-        for i in 0..n {
-            let v = dist2(i, &centres[start..start + d]);
-            if v < closest[i] {
-                closest[i] = v;
+        dist_to(&centres[start..start + d], &mut dist);
+        for (c, &v) in closest.iter_mut().zip(&dist) {
+            if v < *c {
+                *c = v;
             }
         }
     }
     let mut labels = vec![usize::MAX; n];
+    let mut best = vec![0usize; n];
+    let mut bd = vec![0.0; n];
+    let mut sums = vec![0.0; k * d];
+    let mut counts = vec![0usize; k];
     for _ in 0..KMEANS_MAX_ITER {
-        let mut changed = false;
-        for i in 0..n {
-            let mut best = 0;
-            let mut bd = f64::INFINITY;
-            for c in 0..k {
-                let v = dist2(i, &centres[c * d..(c + 1) * d]);
-                if v < bd {
-                    bd = v;
-                    best = c;
+        bd.iter_mut().for_each(|v| *v = f64::INFINITY);
+        best.iter_mut().for_each(|v| *v = 0);
+        for c in 0..k {
+            dist_to(&centres[c * d..(c + 1) * d], &mut dist);
+            for ((b, l), &v) in bd.iter_mut().zip(best.iter_mut()).zip(&dist) {
+                if v < *b {
+                    *b = v;
+                    *l = c;
                 }
             }
-            if labels[i] != best {
-                labels[i] = best;
-                changed = true;
-            }
         }
-        if !changed {
+        if labels == best {
             break;
         }
-        let mut sums = vec![0.0; k * d];
-        let mut counts = vec![0usize; k];
+        labels.copy_from_slice(&best);
+        sums.iter_mut().for_each(|v| *v = 0.0);
+        counts.iter_mut().for_each(|v| *v = 0);
         for i in 0..n {
             counts[labels[i]] += 1;
             for j in 0..d {

@@ -21,7 +21,8 @@
 //! regression matrix `A_k = Sigma_OI Sigma_II^-1` and `Sigma_k`) are computed
 //! once per [`GmrPlan`]; evaluating a query then does no heap allocation.
 use crate::linalg::{
-    LN_2PI, backward_solve, chol_logdet, cholesky_in_place, forward_solve, mahalanobis_sq,
+    LN_2PI, backward_solve, chol_logdet, cholesky_in_place, exp_nonpos, forward_solve,
+    mahalanobis_sq,
 };
 use crate::{Gmm, LearnError};
 use nalgebra::{DMatrix, DVector};
@@ -54,6 +55,8 @@ pub struct GmrPlan {
     a: Vec<f64>,
     /// Conditional covariances Sigma_k (Eq. 7), k * q * q.
     cov: Vec<f64>,
+    /// With one input: `1 / sigma_II,k` per component.
+    inv_sd: Vec<f64>,
 }
 
 /// Scratch buffers for [`GmrPlan::predict_into`], allocated once and reused.
@@ -105,6 +108,7 @@ impl GmrPlan {
             chol_ii: Vec::with_capacity(k * p * p),
             a: Vec::with_capacity(k * q * p),
             cov: Vec::with_capacity(k * q * q),
+            inv_sd: Vec::new(),
         };
         let mut col = vec![0.0; p];
         for (m, c) in gmm.components().iter().enumerate() {
@@ -152,6 +156,9 @@ impl GmrPlan {
             }
             plan.cov.extend_from_slice(&cc);
             plan.chol_ii.extend_from_slice(&l);
+        }
+        if p == 1 {
+            plan.inv_sd = plan.chol_ii.iter().map(|l| 1.0 / l).collect();
         }
         Ok(plan)
     }
@@ -263,6 +270,12 @@ impl GmrPlan {
         means.resize(n * q, 0.0);
         covs.clear();
         covs.resize(n * q * q, 0.0);
+        match (p, q) {
+            (1, 1) => return self.predict_1d::<1>(queries, means, covs),
+            (1, 2) => return self.predict_1d::<2>(queries, means, covs),
+            (1, 3) => return self.predict_1d::<3>(queries, means, covs),
+            _ => {}
+        }
         let mut s = GmrScratch::default();
         for j in 0..n {
             self.predict_into(
@@ -271,6 +284,106 @@ impl GmrPlan {
                 &mut covs[j * q * q..(j + 1) * q * q],
                 &mut s,
             );
+        }
+    }
+
+    /// GMR with one input and `Q` outputs over many queries, in blocks of
+    /// queries (structure of arrays, so the loops over queries vectorise).
+    /// With one input the conditional covariance `Sigma_k` of every
+    /// component is a constant and its conditional mean is linear in the
+    /// input, `mu_k(t) = mu_O,k + a_k (t - mu_I,k)`; per query this leaves K
+    /// log-weights, K exponentials and the blend.
+    fn predict_1d<const Q: usize>(&self, t: &[f64], means: &mut [f64], covs: &mut [f64]) {
+        const B: usize = 64;
+        let k = self.k;
+        let mut h = vec![0.0; k * B];
+        let mut mx = [0.0; B];
+        let mut sum = [0.0; B];
+        let mut mb = [[0.0; B]; Q];
+        let mut cb = [[[0.0; B]; Q]; Q];
+        let mut j0 = 0;
+        while j0 < t.len() {
+            let len = B.min(t.len() - j0);
+            let tb = &t[j0..j0 + len];
+            for m in 0..k {
+                let (mu, is, ln) = (self.mu_i[m], self.inv_sd[m], self.log_norm[m]);
+                for (o, &x) in h[m * B..m * B + len].iter_mut().zip(tb) {
+                    let z = (x - mu) * is;
+                    *o = ln - 0.5 * z * z;
+                }
+            }
+            let (mx, sum) = (&mut mx[..len], &mut sum[..len]);
+            mx.copy_from_slice(&h[..len]);
+            for m in 1..k {
+                for (v, &l) in mx.iter_mut().zip(&h[m * B..m * B + len]) {
+                    *v = if l > *v { l } else { *v };
+                }
+            }
+            sum.iter_mut().for_each(|v| *v = 0.0);
+            for m in 0..k {
+                for ((e, s), &x) in h[m * B..m * B + len]
+                    .iter_mut()
+                    .zip(sum.iter_mut())
+                    .zip(mx.iter())
+                {
+                    *e = exp_nonpos(*e - x);
+                    *s += *e;
+                }
+            }
+            sum.iter_mut().for_each(|v| *v = 1.0 / *v);
+            for m in 0..k {
+                for (e, &s) in h[m * B..m * B + len].iter_mut().zip(sum.iter()) {
+                    *e *= s;
+                }
+            }
+            // Blended mean.
+            for r in 0..Q {
+                mb[r][..len].iter_mut().for_each(|v| *v = 0.0);
+            }
+            for m in 0..k {
+                let hm = &h[m * B..m * B + len];
+                let mu = self.mu_i[m];
+                for r in 0..Q {
+                    let (c0, a) = (self.mu_o[m * Q + r], self.a[m * Q + r]);
+                    for ((v, &w), &x) in mb[r][..len].iter_mut().zip(hm).zip(tb) {
+                        *v += w * (c0 + a * (x - mu));
+                    }
+                }
+            }
+            // Centred covariance sum_k h_k (Sigma_k + (mu_k - mu)(mu_k - mu)^T).
+            for r in 0..Q {
+                for c in 0..Q {
+                    cb[r][c][..len].iter_mut().for_each(|v| *v = 0.0);
+                }
+            }
+            for m in 0..k {
+                let hm = &h[m * B..m * B + len];
+                let mu = self.mu_i[m];
+                let sig = &self.cov[m * Q * Q..(m + 1) * Q * Q];
+                for b in 0..len {
+                    let w = hm[b];
+                    let dx = tb[b] - mu;
+                    let d: [f64; Q] = std::array::from_fn(|r| {
+                        self.mu_o[m * Q + r] + self.a[m * Q + r] * dx - mb[r][b]
+                    });
+                    for r in 0..Q {
+                        for c in 0..=r {
+                            cb[r][c][b] += w * (sig[r * Q + c] + d[r] * d[c]);
+                        }
+                    }
+                }
+            }
+            for b in 0..len {
+                let j = j0 + b;
+                for r in 0..Q {
+                    means[j * Q + r] = mb[r][b];
+                    for c in 0..=r {
+                        covs[j * Q * Q + r * Q + c] = cb[r][c][b];
+                        covs[j * Q * Q + c * Q + r] = cb[r][c][b];
+                    }
+                }
+            }
+            j0 += len;
         }
     }
 
@@ -329,8 +442,16 @@ impl Gmm {
         let outputs: Vec<usize> = (1..self.dim()).collect();
         let plan = GmrPlan::new(self, &[0], &outputs)
             .unwrap_or_else(|e| panic!("Gmm::regress_phase: {e}"));
-        let mut s = GmrScratch::default();
-        phases.iter().map(|&p| plan.predict(&[p], &mut s)).collect()
+        let (mut means, mut covs) = (Vec::new(), Vec::new());
+        plan.predict_many_into(phases, &mut means, &mut covs);
+        let q = outputs.len();
+        (0..phases.len())
+            .map(|j| Conditional {
+                mean: DVector::from_column_slice(&means[j * q..(j + 1) * q]),
+                // Symmetric: the row-major block is also its column-major form.
+                covariance: DMatrix::from_column_slice(q, q, &covs[j * q * q..(j + 1) * q * q]),
+            })
+            .collect()
     }
     /// Responsibilities `h_k(s)` of each component for each phase `s` (Eq. 9 on
     /// the phase marginal, dimension 0): row j holds the K weights at

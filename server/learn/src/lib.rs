@@ -15,6 +15,7 @@
 pub mod align;
 pub mod demo;
 pub mod error;
+mod fused;
 pub mod gmm;
 pub mod gmr;
 mod linalg;

@@ -94,9 +94,62 @@ pub(crate) fn log_sum_exp(v: &[f64]) -> f64 {
     m + v.iter().map(|x| (x - m).exp()).sum::<f64>().ln()
 }
 
+/// `exp(x)` for `x <= 0` (the shifted arguments of log-sum-exp), branch-free
+/// so that loops over it vectorise: Cody-Waite reduction `x = n ln 2 + r`,
+/// `|r| <= ln 2 / 2`, and the rational approximation of Cephes' `exp`
+/// (`e^r = 1 + 2 r P(r^2) / (Q(r^2) - r P(r^2))`), relative error below
+/// 4e-16 (tested against `f64::exp`). Returns 0 below -708 (where `e^x`
+/// underflows to subnormals that cannot change a sum containing 1), `NaN`
+/// for `NaN`.
+#[inline(always)]
+pub(crate) fn exp_nonpos(x: f64) -> f64 {
+    const C1: f64 = 6.931_457_519_531_25e-1;
+    const C2: f64 = 1.428_606_820_309_417_232_12e-6;
+    const P0: f64 = 1.261_771_930_748_105_908_78e-4;
+    const P1: f64 = 3.029_944_077_074_419_613_00e-2;
+    const P2: f64 = 9.999_999_999_999_999_999_10e-1;
+    const Q0: f64 = 3.001_985_051_386_644_550_42e-6;
+    const Q1: f64 = 2.524_483_403_496_841_041_92e-3;
+    const Q2: f64 = 2.272_655_482_081_550_287_66e-1;
+    const Q3: f64 = 2.000_000_000_000_000_000_09;
+    // 1.5 * 2^52: adding it rounds to an integer held in the low mantissa bits.
+    const MAGIC: f64 = 6_755_399_441_055_744.0;
+    let xc = if x < -708.0 { -708.0 } else { x };
+    let t = xc * std::f64::consts::LOG2_E + MAGIC;
+    let nf = t - MAGIC;
+    let ni = (t.to_bits() as i64).wrapping_sub(MAGIC.to_bits() as i64);
+    let r = (xc - nf * C1) - nf * C2;
+    let rr = r * r;
+    let px = r * ((P0 * rr + P1) * rr + P2);
+    let qx = ((Q0 * rr + Q1) * rr + Q2) * rr + Q3;
+    let e = 1.0 + 2.0 * (px / (qx - px));
+    let scale = f64::from_bits((ni.wrapping_add(1023) as u64) << 52);
+    if x < -708.0 { 0.0 } else { e * scale }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn fast_exp_is_accurate() {
+        let mut worst = 0.0f64;
+        let mut x = 0.0;
+        while x > -708.0 {
+            let (a, b) = (exp_nonpos(x), x.exp());
+            worst = worst.max(((a - b) / b).abs());
+            x -= 0.000_737_1;
+        }
+        for x in [0.0, -1e-300, -1e-17, -0.5 * std::f64::consts::LN_2, -707.9] {
+            let (a, b) = (exp_nonpos(x), x.exp());
+            worst = worst.max(((a - b) / b).abs());
+        }
+        assert!(worst < 4e-16, "max relative error {worst:e}");
+        assert_eq!(exp_nonpos(0.0), 1.0);
+        assert_eq!(exp_nonpos(-800.0), 0.0);
+        assert_eq!(exp_nonpos(f64::NEG_INFINITY), 0.0);
+        assert!(exp_nonpos(f64::NAN).is_nan());
+    }
 
     #[test]
     fn cholesky_solves() {
