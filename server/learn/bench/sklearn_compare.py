@@ -7,15 +7,14 @@ rows [t/T, x, y]. Workload: K = 6 (fit) and K = 1..10 (BIC sweep), full
 covariances, reg_covar 1e-6, tolerance 1e-3 on the mean log-likelihood gain,
 at most 100 iterations, k-means++ initialisation, random_state / seed 0.
 
-The data are written as a scenario file to a temporary directory, scikit-learn
-is timed in this process (one BLAS/OpenMP thread), then
-`lfd bench --scenario that-file --no-rpc --sweep --json` is run and the
+scikit-learn is timed in this process (one BLAS/OpenMP thread), then the
+`em_profile` example of lfd-learn, which builds the same rows, is run and the
 ratios printed. Timings are wall-clock medians; on a shared machine compare the
 ratios of one run, not absolute figures across runs.
 
     python3 -m venv /tmp/skl && /tmp/skl/bin/pip install scikit-learn numpy
-    cargo build --release -p lfd-cli
-    /tmp/skl/bin/python server/learn/bench/sklearn_compare.py --lfd target/release/lfd
+    cargo build --release -p lfd-learn --example em_profile
+    /tmp/skl/bin/python server/learn/bench/sklearn_compare.py
 """
 import argparse
 import json
@@ -24,7 +23,6 @@ import os
 import statistics
 import subprocess
 import sys
-import tempfile
 import time
 
 for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
@@ -55,7 +53,8 @@ def gm(k: int) -> GaussianMixture:
 
 def main() -> int:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--lfd", default="target/release/lfd", help="the lfd binary")
+    ap.add_argument("--profile", default="target/release/examples/em_profile",
+                    help="the em_profile example of lfd-learn (release build)")
     ap.add_argument("--samples", type=int, default=1000, help="samples per demonstration")
     ap.add_argument("--repeats", type=int, default=11)
     a = ap.parse_args()
@@ -80,17 +79,9 @@ def main() -> int:
         sweep_t.append(time.perf_counter() - t0)
     sk_sweep = {"median_s": statistics.median(sweep_t), "best_k": 1 + int(np.argmin(bics))}
 
-    with tempfile.TemporaryDirectory() as tmp:
-        path = os.path.join(tmp, "synthetic-s.json")
-        sc = {"name": "synthetic-s", "dimension": 2,
-              "demonstrations": [{"samples": d} for d in demos],
-              "train": {"components": 6}, "tool_radius": 0.004, "margin": 0.001,
-              "steps": 1000, "obstacles": []}
-        with open(path, "w") as f:
-            json.dump(sc, f)
-        out = subprocess.run([a.lfd, "bench", "--scenario", path, "--no-rpc", "--sweep",
-                              "--repeats", str(a.repeats), "--json"],
-                             check=True, capture_output=True, text=True).stdout
+    env = dict(os.environ, EM_PROFILE_SAMPLES=str(a.samples))
+    out = subprocess.run([a.profile, str(a.repeats), "--json"], env=env,
+                         check=True, capture_output=True, text=True).stdout
     ours = json.loads(out)
     of, osw = ours["fit"], ours["sweep"]
 
