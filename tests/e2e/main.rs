@@ -2,11 +2,13 @@
 //! `grpc` (service, CLI, Python client), `client` (the Rust client helper),
 //! `sawyer` (ROS master + fake Sawyer + bridge), `fleet` (PostgreSQL,
 //! replicas, auth, TLS), `observability` (Prometheus, OpenTelemetry traces),
-//! `web` (the web inspector in headless Chromium).
+//! `web` (the web inspector in headless Chromium),
+//! `track` (the Track stream: re-planning while obstacles move).
 mod client;
 mod common;
 mod fleet;
 mod grpc;
 mod observability;
 mod sawyer;
+mod track;
 mod web;

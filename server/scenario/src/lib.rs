@@ -8,6 +8,7 @@
 //! reads the same files the same way. Pure: no I/O, no async runtime.
 #![warn(missing_docs)]
 
+pub mod closed_loop;
 mod error;
 pub mod eval;
 mod format;
@@ -16,6 +17,7 @@ mod motion;
 mod obstacles;
 mod run;
 
+pub use closed_loop::verify_executed;
 pub use error::ScenarioError;
 pub use format::{Scenario, TrainSpec};
 pub use motion::{Motion, MotionEntry, translated};

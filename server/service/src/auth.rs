@@ -17,7 +17,7 @@
 //!
 //! | scope | RPCs |
 //! |-------|------|
-//! | read  | GetSkill, ListSkills, Reproduce, ListSkillRevisions |
+//! | read  | GetSkill, ListSkills, Reproduce, Track, ListSkillRevisions |
 //! | write | CreateSkill, UploadDemonstrations, TrainSkill, RollbackSkill |
 //! | admin | DeleteSkill (destroys every revision), SetSkillAlias (moves what robots following `@production` run) and any method not listed |
 //!
@@ -73,7 +73,7 @@ pub fn required_scope(path: &str) -> Option<Scope> {
     }
     let method = path.strip_prefix("/lfd.v1.SkillService/").unwrap_or("");
     Some(match method {
-        "GetSkill" | "ListSkills" | "Reproduce" | "ListSkillRevisions" => Scope::Read,
+        "GetSkill" | "ListSkills" | "Reproduce" | "Track" | "ListSkillRevisions" => Scope::Read,
         "CreateSkill" | "UploadDemonstrations" | "TrainSkill" | "RollbackSkill" => Scope::Write,
         // DeleteSkill, SetSkillAlias, and anything unknown: fail closed.
         _ => Scope::Admin,
@@ -418,6 +418,7 @@ mod tests {
         ("GetSkill", Scope::Read),
         ("ListSkills", Scope::Read),
         ("Reproduce", Scope::Read),
+        ("Track", Scope::Read),
         ("ListSkillRevisions", Scope::Read),
         ("CreateSkill", Scope::Write),
         ("UploadDemonstrations", Scope::Write),

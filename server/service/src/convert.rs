@@ -3,6 +3,7 @@
 //! (enum values, oneofs, ranges of optional fields) and applies the documented
 //! defaults (0 / unset = default).
 use lfd_learn::{AlignConfig, ComponentChoice, Criterion, TrainConfig, TrainEvent, TrainedModel};
+use lfd_plan::track::{self, SceneUpdate};
 use lfd_plan::{Method, Obstacle, ReproduceParams, Reproduction, Shape, Waypoint};
 use lfd_proto::v1 as pb;
 use lfd_store::{RobotBinding, SkillRecord};
@@ -559,6 +560,193 @@ pub fn reproduction_to_pb(o: &ReproduceOutcome) -> pb::ReproduceResponse {
                 .collect(),
             max_tool_tilt: a.max_tool_tilt,
         }),
+    }
+}
+
+/// Obstacle velocities from the wire; `what` names the message in errors.
+fn velocities_from_pb(
+    what: &str,
+    v: Vec<pb::ObstacleVelocity>,
+) -> Result<Vec<track::ObstacleVelocity>, EngineError> {
+    v.into_iter()
+        .map(|v| {
+            if v.obstacle_id.is_empty() {
+                return Err(invalid(format!(
+                    "{what}: a velocity without obstacle_id; name the obstacle it belongs to"
+                )));
+            }
+            Ok(track::ObstacleVelocity {
+                id: v.obstacle_id,
+                velocity: v.velocity,
+                estimated: false,
+            })
+        })
+        .collect()
+}
+
+fn positive_opt(name: &str, v: Option<f64>) -> Result<Option<f64>, EngineError> {
+    match v {
+        Some(x) if !(x.is_finite() && x > 0.0) => Err(invalid(format!(
+            "open.{name} must be a positive finite number when set, got {x}"
+        ))),
+        _ => Ok(v),
+    }
+}
+
+/// The opening of a Track stream from the wire, with the documented defaults.
+pub fn track_open_from_pb(o: pb::TrackOpen) -> Result<engine::TrackOpen, EngineError> {
+    let d = ReproduceParams::default();
+    if o.steps < 0 {
+        return Err(invalid(format!(
+            "open.steps must be 2..=10000 (0 = 200), got {}",
+            o.steps
+        )));
+    }
+    let obstacles = o
+        .obstacles
+        .into_iter()
+        .enumerate()
+        .map(|(i, o)| obstacle_from_pb(i, o))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(engine::TrackOpen {
+        name: o.name,
+        revision: o.revision,
+        setup: track::TrackSetup {
+            params: ReproduceParams {
+                start: (!o.start.is_empty()).then_some(o.start),
+                goal: (!o.goal.is_empty()).then_some(o.goal),
+                obstacles,
+                tool_radius: o.tool_radius.unwrap_or(d.tool_radius),
+                margin: o.margin.unwrap_or(d.margin),
+                steps: if o.steps == 0 {
+                    d.steps
+                } else {
+                    o.steps as usize
+                },
+                method: Method::Adaptive,
+                confidence: if o.confidence == 0.0 {
+                    d.confidence
+                } else {
+                    o.confidence
+                },
+            },
+            velocities: velocities_from_pb("open", o.velocities)?,
+            max_speed: positive_opt("max_speed", o.max_speed)?,
+            max_acceleration: positive_opt("max_acceleration", o.max_acceleration)?,
+            control_period: positive_opt("control_period", o.control_period)?,
+            horizon: positive_opt("horizon", o.horizon)?,
+        },
+    })
+}
+
+/// Message `n` (counted from 1 after the opening) of a Track stream: a scene update.
+pub fn track_update_from_pb(n: usize, m: pb::TrackRequest) -> Result<SceneUpdate, EngineError> {
+    let u = match m.request {
+        Some(pb::track_request::Request::Update(u)) => u,
+        Some(pb::track_request::Request::Open(_)) => {
+            return Err(invalid(format!(
+                "message {n} of the Track stream is a second `open`; open a new stream to track another skill"
+            )));
+        }
+        None => {
+            return Err(invalid(format!(
+                "message {n} of the Track stream is empty; set `update`"
+            )));
+        }
+    };
+    let what = format!("update {n}");
+    let obstacles = u
+        .obstacles
+        .into_iter()
+        .enumerate()
+        .map(|(i, o)| obstacle_from_pb(i, o).map_err(|e| invalid(format!("{what}: {e}"))))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(SceneUpdate {
+        t: u.t,
+        obstacles,
+        velocities: velocities_from_pb(&what, u.velocities)?,
+        position: (!u.position.is_empty()).then_some(u.position),
+    })
+}
+
+fn track_status_to_pb(s: track::TrackStatus) -> pb::TrackStatus {
+    match s {
+        track::TrackStatus::Following => pb::TrackStatus::Following,
+        track::TrackStatus::Slowing => pb::TrackStatus::Slowing,
+        track::TrackStatus::Waiting => pb::TrackStatus::Waiting,
+        track::TrackStatus::Stopping => pb::TrackStatus::Stopping,
+        track::TrackStatus::Arrived => pb::TrackStatus::Arrived,
+    }
+}
+
+fn clearances_to_pb(c: &[lfd_plan::ObstacleClearance]) -> Vec<pb::ObstacleClearance> {
+    c.iter()
+        .map(|c| pb::ObstacleClearance {
+            obstacle_id: c.obstacle_id.clone(),
+            clearance: c.clearance,
+            link: String::new(),
+        })
+        .collect()
+}
+
+/// One Track answer to the wire.
+pub fn track_reply_to_pb(r: &engine::TrackReply) -> pb::TrackResponse {
+    let a = &r.answer;
+    let v = &a.verification;
+    pb::TrackResponse {
+        sequence: r.sequence,
+        update_t: r.update_t,
+        splice_t: a.splice_t,
+        trajectory: a
+            .trajectory
+            .iter()
+            .map(|p| pb::Waypoint {
+                t: p.t,
+                position: p.position.clone(),
+                velocity: p.velocity.clone(),
+                acceleration: p.acceleration.clone(),
+            })
+            .collect(),
+        status: track_status_to_pb(a.status) as i32,
+        stopped: a.status == track::TrackStatus::Stopping,
+        rate: a.rate,
+        verification: Some(pb::Verification {
+            success: v.success,
+            min_clearance: v.min_clearance,
+            goal_error: v.goal_error,
+            max_deviation: v.max_deviation,
+            rms_deviation: v.rms_deviation,
+            adjusted_components: v.adjusted_components.iter().map(|&i| i as i32).collect(),
+            reason: v.reason.clone().unwrap_or_default(),
+            clearances: clearances_to_pb(&v.clearances),
+            arm_min_clearance: None,
+            worst_link: String::new(),
+            max_turn: v.max_turn,
+            peak_acceleration: v.peak_acceleration,
+            peak_jerk: v.peak_jerk,
+            duration_ratio: v.duration_ratio,
+        }),
+        predicted_clearance: a.predicted_clearance,
+        predicted_clearances: clearances_to_pb(&a.predicted_clearances),
+        velocities: a
+            .velocities
+            .iter()
+            .map(|v| pb::ObstacleVelocity {
+                obstacle_id: v.id.clone(),
+                velocity: v.velocity.clone(),
+                estimated: v.estimated,
+            })
+            .collect(),
+        replanned_path: a.replanned_path,
+        limits: Some(pb::TrackLimits {
+            max_speed: a.limits.max_speed,
+            max_acceleration: a.limits.max_acceleration,
+            control_period: a.limits.control_period,
+            horizon: a.limits.horizon,
+        }),
+        superseded: r.superseded,
+        latency_s: r.latency_s,
+        revision: r.revision,
     }
 }
 

@@ -86,6 +86,17 @@ fn stream_status(s: Status, limit: usize) -> Status {
 }
 
 type TrainStream = Pin<Box<dyn Stream<Item = Result<pb::TrainSkillResponse, Status>> + Send>>;
+type TrackStream = Pin<Box<dyn Stream<Item = Result<pb::TrackResponse, Status>> + Send>>;
+
+/// A failure of the Track update stream itself (not of an update).
+fn track_inbound_error(s: Status, limit: usize) -> EngineError {
+    let s = stream_status(s, limit);
+    if s.code() == Code::ResourceExhausted {
+        EngineError::ResourceExhausted(s.message().to_string())
+    } else {
+        EngineError::Cancelled(format!("the update stream failed: {}", s.message()))
+    }
+}
 
 #[tonic::async_trait]
 impl SkillService for SkillServiceImpl {
@@ -261,6 +272,56 @@ impl SkillService for SkillServiceImpl {
         let req = convert::reproduce_from_pb(request.into_inner()).map_err(status_of)?;
         let out = self.engine.reproduce(req).await.map_err(status_of)?;
         Ok(Response::new(convert::reproduction_to_pb(&out)))
+    }
+
+    type TrackStream = TrackStream;
+
+    async fn track(
+        &self,
+        request: Request<Streaming<pb::TrackRequest>>,
+    ) -> Result<Response<Self::TrackStream>, Status> {
+        let limit = self.engine.limits().max_message_bytes;
+        let mut inbound = request.into_inner();
+        let first = inbound
+            .message()
+            .await
+            .map_err(|s| stream_status(s, limit))?
+            .ok_or_else(|| {
+                Status::invalid_argument(
+                    "the Track stream is empty; the first message must be `open` (skill, start, goal, tool, margin)",
+                )
+            })?;
+        let received = std::time::Instant::now();
+        let open = match first.request {
+            Some(pb::track_request::Request::Open(o)) => o,
+            Some(pb::track_request::Request::Update(_)) => {
+                return Err(Status::invalid_argument(
+                    "the first message of a Track stream must be `open` (skill, start, goal, tool, margin), got an `update`",
+                ));
+            }
+            None => {
+                return Err(Status::invalid_argument(
+                    "the first message of a Track stream must be `open` (skill, start, goal, tool, margin); it was empty",
+                ));
+            }
+        };
+        let open = convert::track_open_from_pb(open).map_err(status_of)?;
+        let updates = futures::StreamExt::map(
+            futures::StreamExt::enumerate(inbound),
+            move |(i, m)| match m {
+                Ok(m) => convert::track_update_from_pb(i + 1, m),
+                Err(s) => Err(track_inbound_error(s, limit)),
+            },
+        );
+        let rx = self
+            .engine
+            .track(open, received, Box::pin(updates))
+            .await
+            .map_err(status_of)?;
+        let answers = futures::StreamExt::map(tokio_stream::wrappers::ReceiverStream::new(rx), |r| {
+            r.map(|x| convert::track_reply_to_pb(&x)).map_err(status_of)
+        });
+        Ok(Response::new(Box::pin(answers)))
     }
 
     async fn list_skill_revisions(

@@ -107,6 +107,10 @@ mod tests {
             kind("grpc.health.v1.Health", "Watch"),
             Some(RpcKind::ServerStream)
         );
+        assert_eq!(
+            kind("lfd.v1.SkillService", "Track"),
+            Some(RpcKind::BidiStream)
+        );
         assert_eq!(kind("lfd.v1.SkillService", "Nope"), None);
     }
 }

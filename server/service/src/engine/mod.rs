@@ -12,8 +12,9 @@
 //!
 //! Files: [`types`] (requests and answers), [`cancel`] (cancellation),
 //! `skills` (create, read, list, delete, rollback, aliases), `upload`,
-//! `train`, `reproduce` (with the model cache), `validate` (checks of
-//! request parameters) and `observe` (the spans of a training's phases).
+//! `train`, `reproduce` (with the model cache), `track` (re-planning over a
+//! stream of scene updates, coalesced), `validate` (checks of request
+//! parameters) and `observe` (the spans of a training's phases).
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
@@ -27,12 +28,14 @@ mod cancel;
 mod observe;
 mod reproduce;
 mod skills;
+mod track;
 mod train;
 pub mod types;
 mod upload;
 mod validate;
 
 pub use cancel::CancelToken;
+pub use track::{TrackOpen, TrackReply};
 pub use types::*;
 pub use upload::Upload;
 pub use validate::split_flat_hulls;

@@ -17,7 +17,7 @@ use crate::names;
 
 #[derive(Debug)]
 pub(crate) struct CachedModel {
-    model: Arc<TrainedModel>,
+    pub(super) model: Arc<TrainedModel>,
     train_seconds: f64,
     robot: Option<RobotBinding>,
     /// The binding's whole-arm planner, built on first use.
@@ -144,7 +144,7 @@ impl Engine {
         Ok(self.cached_model(&head, rev).await?.model.clone())
     }
 
-    async fn cached_model(
+    pub(super) async fn cached_model(
         &self,
         head: &SkillHead,
         rev: u64,
