@@ -127,17 +127,32 @@ async fn track_a_crossing_disc_over_grpc() {
             .unwrap_or_else(|| plan.last().unwrap().position.clone());
         executed.push((t, p.clone()));
         tx.send(update(t, p)).await.unwrap();
-        let a = answers.message().await.unwrap().expect("an answer per update");
+        let a = answers
+            .message()
+            .await
+            .unwrap()
+            .expect("an answer per update");
         assert_eq!(a.sequence, k);
         assert_eq!(a.update_t, t);
-        assert!((a.splice_t - (t + DT)).abs() < 1e-9, "{} at {t}", a.splice_t);
+        assert!(
+            (a.splice_t - (t + DT)).abs() < 1e-9,
+            "{} at {t}",
+            a.splice_t
+        );
         assert!(a.latency_s > 0.0 && a.latency_s < 1.0, "{}", a.latency_s);
-        assert!(!a.stopped, "no safe continuation at t = {t}: {:?}", a.verification);
+        assert!(
+            !a.stopped,
+            "no safe continuation at t = {t}: {:?}",
+            a.verification
+        );
         // continuity at the splice: no jump in position, the velocity
         // changes by at most the acceleration limit over one period
         if let (Some(old), Some(prev)) = (at(&plan, a.splice_t), at(&plan, a.splice_t - DT)) {
             let new = &a.trajectory[0];
-            assert!(norm(&sub(&old.position, &new.position)) < 1e-12, "jump at {t}");
+            assert!(
+                norm(&sub(&old.position, &new.position)) < 1e-12,
+                "jump at {t}"
+            );
             if let Some(next) = a.trajectory.get(1) {
                 let v_old = norm(&sub(&old.position, &prev.position)) / DT;
                 let v_new = norm(&sub(&next.position, &new.position)) / DT;
@@ -158,7 +173,10 @@ async fn track_a_crossing_disc_over_grpc() {
         }
     }
     drop(tx);
-    assert!(answers.message().await.unwrap().is_none(), "the stream ends after the client's side");
+    assert!(
+        answers.message().await.unwrap().is_none(),
+        "the stream ends after the client's side"
+    );
     assert!(arrived, "not at the goal after {k} updates");
     // the disc made the plan change: slower than nominal for a while, and
     // later than the plan at t = 0 said
@@ -179,7 +197,10 @@ async fn track_a_crossing_disc_over_grpc() {
     for w in &first_plan {
         nominal = nominal.min(norm(&sub(&w.position, &disc_at(w.t))) - RADIUS - 0.004);
     }
-    assert!(nominal < 0.001, "the scene does not test anything: {nominal}");
+    assert!(
+        nominal < 0.001,
+        "the scene does not test anything: {nominal}"
+    );
 }
 
 #[tokio::test]
@@ -197,7 +218,9 @@ async fn track_coalesces_a_burst_and_refuses_bad_streams() {
         .clone();
     let n = 200u64;
     for k in 1..=n {
-        tx.send(update(k as f64 * 1e-4, start.clone())).await.unwrap();
+        tx.send(update(k as f64 * 1e-4, start.clone()))
+            .await
+            .unwrap();
     }
     drop(tx);
     let mut seen = vec![];
@@ -211,7 +234,9 @@ async fn track_coalesces_a_burst_and_refuses_bad_streams() {
     assert_eq!(seen.len() as u64 + superseded, n, "{seen:?}");
 
     // an update as the first message
-    let e = stream(&mut c, update(0.01, start.clone())).await.unwrap_err();
+    let e = stream(&mut c, update(0.01, start.clone()))
+        .await
+        .unwrap_err();
     assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
     assert!(e.message().contains("first message"), "{}", e.message());
     // an unknown skill

@@ -16,7 +16,8 @@ pub const EXECUTED_GOAL_TOLERANCE: f64 = 1e-6;
 
 /// Distance from `p` to the polyline `path`.
 fn polyline_distance(p: &[f64], path: &[Vec<f64>]) -> f64 {
-    let d2 = |a: &[f64], b: &[f64]| -> f64 { a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum() };
+    let d2 =
+        |a: &[f64], b: &[f64]| -> f64 { a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum() };
     if path.len() == 1 {
         return d2(p, &path[0]).sqrt();
     }
@@ -238,7 +239,8 @@ mod tests {
         let sc = scenario();
         let reference = vec![vec![0.0, 0.0], vec![1.0, 0.0]];
         // hold at the start until t = 2 (the disc has passed), then go
-        let mut e: Vec<(f64, Vec<f64>)> = (0..=20).map(|k| (k as f64 * 0.1, vec![0.0, 0.0])).collect();
+        let mut e: Vec<(f64, Vec<f64>)> =
+            (0..=20).map(|k| (k as f64 * 0.1, vec![0.0, 0.0])).collect();
         for (t, p) in line(2.0, 20, 1.0).into_iter().skip(1) {
             e.push((2.0 + t, p));
         }
@@ -246,7 +248,11 @@ mod tests {
         assert!(v.success, "{:?}", v.reason);
         // closest approach: the disc passing (0.5, 0) at t = 1 while the
         // tool holds at the origin
-        assert!((v.min_clearance - (0.5 - 0.1 - 0.01)).abs() < 1e-9, "{}", v.min_clearance);
+        assert!(
+            (v.min_clearance - (0.5 - 0.1 - 0.01)).abs() < 1e-9,
+            "{}",
+            v.min_clearance
+        );
         assert!(v.max_deviation < 1e-12);
         assert!((v.duration_ratio - 2.0).abs() < 1e-12);
         assert!((peak_speed(&e) - 0.5).abs() < 1e-9);
@@ -263,6 +269,9 @@ mod tests {
         assert!(v.min_clearance < -0.1);
         let reason = v.reason.unwrap();
         assert!(reason.starts_with("stopped at t = 0.50 s"), "{reason}");
-        assert!(reason.contains("t = 1.00 s") || reason.contains("collision"), "{reason}");
+        assert!(
+            reason.contains("t = 1.00 s") || reason.contains("collision"),
+            "{reason}"
+        );
     }
 }

@@ -318,9 +318,10 @@ impl SkillService for SkillServiceImpl {
             .track(open, received, Box::pin(updates))
             .await
             .map_err(status_of)?;
-        let answers = futures::StreamExt::map(tokio_stream::wrappers::ReceiverStream::new(rx), |r| {
-            r.map(|x| convert::track_reply_to_pb(&x)).map_err(status_of)
-        });
+        let answers =
+            futures::StreamExt::map(tokio_stream::wrappers::ReceiverStream::new(rx), |r| {
+                r.map(|x| convert::track_reply_to_pb(&x)).map_err(status_of)
+            });
         Ok(Response::new(Box::pin(answers)))
     }
 

@@ -307,6 +307,9 @@ mod tests {
         let mut st = inbound.lock().unwrap();
         assert!(st.slot.is_pending());
         assert_eq!(st.slot.received(), 1);
-        assert_eq!(st.error.take(), Some(EngineError::InvalidArgument("bad".into())));
+        assert_eq!(
+            st.error.take(),
+            Some(EngineError::InvalidArgument("bad".into()))
+        );
     }
 }
