@@ -206,7 +206,7 @@ mod tests {
     /// at x = 0.5, moving up through y = 0 at t = 1 s.
     fn scenario() -> Scenario {
         let text = r#"{"name": "x", "dimension": 2,
-          "demonstrations": [{"samples": [[0, 0, 0], [1, 0.5, 0], [2, 1, 0]]}],
+          "demonstrations": [{"samples": [[0, 0, 0], [0.5, 0.25, 0], [1, 0.5, 0], [2, 1, 0]]}],
           "train": {"components": 1}, "tool_radius": 0.01, "margin": 0.001,
           "obstacles": [{"id": "d", "sphere": {"center": [0.5, -1.0], "radius": 0.1},
                          "motion": [[0, 0, 0], [2, 0, 2]]}]}"#;
