@@ -25,6 +25,7 @@ fn disc(t: f64) -> pb::Obstacle {
             center: disc_at(t).to_vec(),
             radius: RADIUS,
         })),
+        height: None,
     }
 }
 
@@ -179,10 +180,15 @@ async fn track_a_crossing_disc_over_grpc() {
     );
     assert!(arrived, "not at the goal after {k} updates");
     // the disc made the plan change: slower than nominal for a while, and
-    // later than the plan at t = 0 said
+    // the arrival is not when the plan at t = 0 said (the disc moves on, so
+    // the detour planned at t = 0 can shrink as well as grow)
     assert!(slowed > 0);
     let planned_end = first_plan.last().unwrap().t;
-    assert!(executed.last().unwrap().0 > planned_end + 0.05);
+    let executed_end = executed.last().unwrap().0;
+    assert!(
+        (executed_end - planned_end).abs() > 0.05,
+        "executed until {executed_end} s, the plan at t = 0 ended at {planned_end} s ({slowed} slowed answers)"
+    );
     // the executed motion kept the margin from the disc where it was,
     // swept between ticks (both move linearly between them)
     let mut min_clearance = f64::INFINITY;
@@ -192,9 +198,22 @@ async fn track_a_crossing_disc_over_grpc() {
         min_clearance = min_clearance.min(origin_to_segment(&a, &b) - RADIUS - 0.004);
     }
     assert!(min_clearance >= 0.001 - 1e-9, "clearance {min_clearance}");
-    // and the plan at t = 0 would not have
+    // and the skill's plan without the disc would not have
+    let mut free = open(&skill.name);
+    if let Some(pb::track_request::Request::Open(o)) = &mut free.request {
+        o.obstacles.clear();
+        o.velocities.clear();
+    }
+    let (free_tx, mut free_answers) = stream(&mut c, free).await.expect("open without the disc");
+    let free_plan = free_answers
+        .message()
+        .await
+        .unwrap()
+        .expect("first answer without the disc")
+        .trajectory;
+    drop(free_tx);
     let mut nominal = f64::INFINITY;
-    for w in &first_plan {
+    for w in &free_plan {
         nominal = nominal.min(norm(&sub(&w.position, &disc_at(w.t))) - RADIUS - 0.004);
     }
     assert!(

@@ -721,6 +721,7 @@ pub fn track_reply_to_pb(r: &engine::TrackReply) -> pb::TrackResponse {
             clearances: clearances_to_pb(&v.clearances),
             arm_min_clearance: None,
             worst_link: String::new(),
+            worst_obstacle: String::new(),
             max_turn: v.max_turn,
             peak_acceleration: v.peak_acceleration,
             peak_jerk: v.peak_jerk,
