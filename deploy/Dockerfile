@@ -60,8 +60,11 @@ RUN groupadd --system --gid 10001 lfd \
  && chown 10001:10001 /var/lib/lfd \
  && chmod 0750 /var/lib/lfd
 COPY --from=build /out/lfd-server /usr/local/bin/lfd-server
+# The embedded store's page cache (64 MiB, the server's default): the
+# server's memory levels off at about this plus ~50 MiB of its own.
 ENV LFD_LISTEN=0.0.0.0:50051 \
     LFD_STORE=/var/lib/lfd/skills.redb \
+    LFD_STORE_CACHE_BYTES=67108864 \
     RUST_LOG=info
 VOLUME ["/var/lib/lfd"]
 WORKDIR /var/lib/lfd

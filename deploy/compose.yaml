@@ -28,6 +28,8 @@ services:
     environment:
       LFD_LISTEN: 0.0.0.0:50051
       LFD_STORE: /var/lib/lfd/skills.redb
+      # the embedded store's page cache, bytes (64 MiB, the default)
+      LFD_STORE_CACHE_BYTES: "67108864"
       # Prometheus text format at http://HOST:9464/metrics
       LFD_METRICS_LISTEN: 0.0.0.0:9464
       # traces: add LFD_OTLP_ENDPOINT: http://COLLECTOR:4317 (OTLP/gRPC)

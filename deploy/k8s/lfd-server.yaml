@@ -87,6 +87,10 @@ spec:
               value: 0.0.0.0:50051
             - name: LFD_STORE
               value: /var/lib/lfd/skills.redb
+            # the embedded store's page cache, bytes (64 MiB, the default);
+            # memory levels off at about this plus ~50 Mi, within the request
+            - name: LFD_STORE_CACHE_BYTES
+              value: "67108864"
             - name: LFD_METRICS_LISTEN
               value: 0.0.0.0:9464
             # traces: set LFD_OTLP_ENDPOINT to a collector's OTLP/gRPC receiver
@@ -121,7 +125,7 @@ spec:
           resources:
             requests:
               cpu: 100m
-              memory: 64Mi
+              memory: 128Mi
             limits:
               cpu: "1"
               memory: 512Mi

@@ -1,5 +1,6 @@
 //! One end-to-end test binary. Each module owns one area:
-//! `grpc` (service, CLI, Python client), `client` (the Rust client helper),
+//! `grpc` (service, CLI, Python client), `hardening` (hostile input),
+//! `client` (the Rust client helper),
 //! `sawyer` (ROS master + fake Sawyer + bridge), `fleet` (PostgreSQL,
 //! replicas, auth, TLS), `observability` (Prometheus, OpenTelemetry traces),
 //! `web` (the web inspector in headless Chromium),
@@ -8,6 +9,7 @@ mod client;
 mod common;
 mod fleet;
 mod grpc;
+mod hardening;
 mod observability;
 mod sawyer;
 mod track;

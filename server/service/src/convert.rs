@@ -374,8 +374,17 @@ fn point(what: &str, v: Vec<f64>) -> Result<Vec<f64>, EngineError> {
     Ok(v)
 }
 
+/// Longest accepted obstacle id, bytes (ids are echoed in answers and errors).
+pub const MAX_OBSTACLE_ID_BYTES: usize = 128;
+
 /// Obstacle `index` from the wire (empty id -> `obstacle-{index}`).
 pub fn obstacle_from_pb(index: usize, o: pb::Obstacle) -> Result<Obstacle, EngineError> {
+    if o.id.len() > MAX_OBSTACLE_ID_BYTES {
+        return Err(invalid(format!(
+            "obstacles[{index}].id {} is longer than {MAX_OBSTACLE_ID_BYTES} bytes; use a short id",
+            crate::names::quote(&o.id)
+        )));
+    }
     let id = if o.id.is_empty() {
         format!("obstacle-{index}")
     } else {

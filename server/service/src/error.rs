@@ -44,13 +44,40 @@ pub enum EngineError {
     Internal(String),
 }
 
+impl EngineError {
+    /// The same error with its message passed through `f`.
+    pub fn map_message(self, f: impl FnOnce(String) -> String) -> Self {
+        match self {
+            Self::InvalidArgument(m) => Self::InvalidArgument(f(m)),
+            Self::NotFound(m) => Self::NotFound(f(m)),
+            Self::AlreadyExists(m) => Self::AlreadyExists(f(m)),
+            Self::FailedPrecondition(m) => Self::FailedPrecondition(f(m)),
+            Self::Aborted(m) => Self::Aborted(f(m)),
+            Self::ResourceExhausted(m) => Self::ResourceExhausted(f(m)),
+            Self::Cancelled(m) => Self::Cancelled(f(m)),
+            Self::DeadlineExceeded(m) => Self::DeadlineExceeded(f(m)),
+            Self::Unimplemented(m) => Self::Unimplemented(f(m)),
+            Self::Unavailable(m) => Self::Unavailable(f(m)),
+            Self::Internal(m) => Self::Internal(f(m)),
+        }
+    }
+}
+
 impl From<StoreError> for EngineError {
     fn from(e: StoreError) -> Self {
         let msg = e.to_string();
         match e {
             StoreError::NotFound(_) => Self::NotFound(msg),
             StoreError::AlreadyExists(_) => Self::AlreadyExists(msg),
-            StoreError::Aborted { .. } => Self::Aborted(msg),
+            // The etag the caller sent is quoted, never echoed whole.
+            StoreError::Aborted {
+                id,
+                expected,
+                current,
+            } => Self::Aborted(format!(
+                "etag mismatch for skill {id}: expected {}, current is {current}; re-read the skill and retry",
+                crate::names::quote(&expected)
+            )),
             StoreError::Unavailable(_) => Self::Unavailable(msg),
             StoreError::Internal(_) => Self::Internal(msg),
             StoreError::InvalidArgument(_) => Self::InvalidArgument(msg),
@@ -76,6 +103,12 @@ impl From<LearnError> for EngineError {
 
 impl From<PlanError> for EngineError {
     fn from(e: PlanError) -> Self {
-        Self::InvalidArgument(e.to_string())
+        let msg = e.to_string();
+        match e {
+            PlanError::InvalidObstacle { .. } | PlanError::InvalidParameter { .. } => {
+                Self::InvalidArgument(msg)
+            }
+            PlanError::NonFinite { .. } => Self::Internal(msg),
+        }
     }
 }

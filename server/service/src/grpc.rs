@@ -15,8 +15,33 @@ use crate::EngineError;
 use crate::convert;
 use crate::engine::{CancelToken, Engine, TrainProgress};
 
+/// Longest status message sent, bytes: longer ones are cut (a client's
+/// metadata limit must never hide the status itself).
+pub const MAX_STATUS_MESSAGE_BYTES: usize = 1000;
+
+/// `m` cut to at most [`MAX_STATUS_MESSAGE_BYTES`] bytes at a character
+/// boundary, saying how long it was. Messages quote user input through
+/// [`crate::names::quote`], so this is a last line only.
+pub fn bounded_message(mut m: String) -> String {
+    if m.len() <= MAX_STATUS_MESSAGE_BYTES {
+        return m;
+    }
+    let total = m.len();
+    let mut cut = MAX_STATUS_MESSAGE_BYTES - 40;
+    while !m.is_char_boundary(cut) {
+        cut -= 1;
+    }
+    m.truncate(cut);
+    m.push_str(&format!("…(message cut, {total} bytes)"));
+    m
+}
+
 /// The one mapping from domain errors to gRPC status codes.
 pub fn status_of(e: EngineError) -> Status {
+    status_code_of(e.map_message(bounded_message))
+}
+
+fn status_code_of(e: EngineError) -> Status {
     match e {
         EngineError::InvalidArgument(m) => Status::invalid_argument(m),
         EngineError::NotFound(m) => Status::not_found(m),
@@ -190,8 +215,9 @@ impl SkillService for SkillServiceImpl {
         {
             if !m.skill.is_empty() && m.skill != skill {
                 return Err(Status::invalid_argument(format!(
-                    "the upload stream started with skill {skill:?} but a later message names {:?}; use one stream per skill",
-                    m.skill
+                    "the upload stream started with skill {} but a later message names {}; use one stream per skill",
+                    crate::names::quote(&skill),
+                    crate::names::quote(&m.skill)
                 )));
             }
             if let Some(c) = m.chunk {
@@ -431,5 +457,15 @@ mod tests {
         for (e, c) in cases {
             assert_eq!(status_of(e).code(), c);
         }
+    }
+
+    #[test]
+    fn status_messages_stay_under_1_kib() {
+        let long = "é".repeat(1 << 19);
+        let s = status_of(EngineError::InvalidArgument(long.clone()));
+        assert!(s.message().len() < 1024, "{}", s.message().len());
+        assert!(s.message().ends_with("(message cut, 1048576 bytes)"));
+        let s = status_of(EngineError::NotFound("short".into()));
+        assert_eq!(s.message(), "short");
     }
 }

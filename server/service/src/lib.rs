@@ -9,6 +9,7 @@
 #![warn(missing_docs)]
 
 pub mod auth;
+pub mod catch_panic;
 pub mod convert;
 pub mod engine;
 pub mod error;

@@ -60,6 +60,10 @@ struct Cli {
     /// Serve Prometheus metrics at http://ADDR/metrics (off unless given).
     #[arg(long, env = "LFD_METRICS_LISTEN")]
     metrics_listen: Option<SocketAddr>,
+    /// Page cache of the embedded store, bytes (default 64 MiB; ignored for
+    /// PostgreSQL). The server's memory levels off at about this plus its own.
+    #[arg(long, env = "LFD_STORE_CACHE_BYTES", default_value_t = lfd_store::embedded::DEFAULT_CACHE_BYTES)]
+    store_cache_bytes: usize,
     /// Export OpenTelemetry traces over OTLP/gRPC to this collector
     /// (`http://HOST:4317`; off unless given).
     #[arg(long, env = "LFD_OTLP_ENDPOINT")]
@@ -227,14 +231,15 @@ async fn run(cli: Cli) -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    let store = match lfd_service::open_store(&cli.store).await {
-        Ok(s) => s,
-        Err(e) => {
-            tracing::error!("{e}");
-            eprintln!("lfd-server: {e}");
-            return ExitCode::from(2);
-        }
-    };
+    let store =
+        match lfd_service::server::open_store_with_cache(&cli.store, cli.store_cache_bytes).await {
+            Ok(s) => s,
+            Err(e) => {
+                tracing::error!("{e}");
+                eprintln!("lfd-server: {e}");
+                return ExitCode::from(2);
+            }
+        };
     tracing::info!(store = %cli.store, listen = %cli.listen, "starting lfd-server");
     match lfd_service::serve(config, store, shutdown_signal()).await {
         Ok(()) => ExitCode::SUCCESS,

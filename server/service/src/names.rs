@@ -1,6 +1,30 @@
 //! Resource names: `skills/{skill}`, `skills/{skill}@{alias}` (bare ids accepted).
 use crate::EngineError;
 
+/// Most bytes of user input quoted in a message (after escaping).
+pub const QUOTE_CHARS: usize = 64;
+
+/// User input as it is echoed in error messages and logs: in double quotes
+/// with Rust-style escapes, at most [`QUOTE_CHARS`] bytes of it, then
+/// `…(N bytes)` when it was longer. Every message that echoes a name, etag,
+/// alias, page token or id goes through this, so a status message stays
+/// short whatever the client sent.
+pub fn quote(s: &str) -> String {
+    let mut out = String::with_capacity(QUOTE_CHARS + 2);
+    out.push('"');
+    for c in s.chars() {
+        let esc: String = c.escape_debug().collect();
+        if out.len() - 1 + esc.len() > QUOTE_CHARS {
+            out.push('"');
+            out.push_str(&format!("…({} bytes)", s.len()));
+            return out;
+        }
+        out.push_str(&esc);
+    }
+    out.push('"');
+    out
+}
+
 /// A parsed skill name.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct SkillName {
@@ -26,7 +50,8 @@ pub fn validate_id(id: &str) -> Result<(), EngineError> {
         .is_some_and(|c| c.is_ascii_lowercase() || c.is_ascii_digit());
     if id.is_empty() || id.len() > 63 || !ok_chars || !ok_first {
         return Err(EngineError::InvalidArgument(format!(
-            "invalid skill id {id:?}: use 1-63 characters of a-z, 0-9, '-', '_' or '.', starting with a letter or digit"
+            "invalid skill id {}: use 1-63 characters of a-z, 0-9, '-', '_' or '.', starting with a letter or digit",
+            quote(id)
         )));
     }
     Ok(())
@@ -41,7 +66,8 @@ pub fn validate_alias(alias: &str) -> Result<(), EngineError> {
             .all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || matches!(c, '-' | '_'));
     if !ok {
         return Err(EngineError::InvalidArgument(format!(
-            "invalid alias {alias:?}: use 1-63 characters of a-z, 0-9, '-' or '_'"
+            "invalid alias {}: use 1-63 characters of a-z, 0-9, '-' or '_'",
+            quote(alias)
         )));
     }
     Ok(())
@@ -59,7 +85,8 @@ pub fn parse(name: &str, allow_alias: bool) -> Result<SkillName, EngineError> {
         Some((id, alias)) => {
             if !allow_alias {
                 return Err(EngineError::InvalidArgument(format!(
-                    "{name:?}: aliases (`@{alias}`) can only be read; name the skill without `@`"
+                    "{}: aliases (`@alias`) can only be read; name the skill without `@`",
+                    quote(name)
                 )));
             }
             validate_alias(alias)?;
@@ -68,7 +95,7 @@ pub fn parse(name: &str, allow_alias: bool) -> Result<SkillName, EngineError> {
         None => (rest, None),
     };
     validate_id(id)
-        .map_err(|e| EngineError::InvalidArgument(format!("skill name {name:?}: {e}")))?;
+        .map_err(|e| EngineError::InvalidArgument(format!("skill name {}: {e}", quote(name))))?;
     Ok(SkillName {
         id: id.to_string(),
         alias,
@@ -86,6 +113,7 @@ mod tests {
         let n = parse("skills/x@prod", true).unwrap();
         assert_eq!((n.id.as_str(), n.alias.as_deref()), ("x", Some("prod")));
         assert!(parse("skills/x@prod", false).is_err());
+        assert_eq!(quote("a\"b"), "\"a\\\"b\"");
         for bad in [
             "",
             "skills/",
@@ -99,5 +127,21 @@ mod tests {
         ] {
             assert!(parse(bad, true).is_err(), "{bad}");
         }
+    }
+
+    #[test]
+    fn quotes_a_short_prefix() {
+        assert_eq!(quote("abc"), "\"abc\"");
+        let long = "x".repeat(1 << 20);
+        let q = quote(&long);
+        assert!(
+            q.starts_with(&format!("\"{}\"", "x".repeat(QUOTE_CHARS))),
+            "{q}"
+        );
+        assert!(q.ends_with("…(1048576 bytes)"), "{q}");
+        // escapes count towards the limit; multi-byte characters are not split
+        let q = quote(&"\u{1}é".repeat(100));
+        assert!(q.len() < QUOTE_CHARS + 40, "{q}");
+        assert!(q.ends_with("…(300 bytes)"), "{q}");
     }
 }

@@ -21,8 +21,8 @@ pub fn chain_for(binding: &RobotBinding) -> Result<Chain, String> {
         sawyer::SAWYER_URDF
     } else {
         return Err(format!(
-            "unknown robot model {:?}: the built-in model is \"sawyer\"; or give the URDF text",
-            binding.model
+            "unknown robot model {}: the built-in model is \"sawyer\"; or give the URDF text",
+            crate::names::quote(&binding.model)
         ));
     };
     let model = lfd_kinematics::RobotModel::from_urdf_str(urdf)
@@ -75,7 +75,8 @@ pub fn joint_rows_to_task(
     for n in joint_names {
         if !chain_names.contains(n) {
             return Err(format!(
-                "joint {n:?} is not a joint of the chain {} -> {} ({chain_names:?})",
+                "joint {} is not a joint of the chain {} -> {} ({chain_names:?})",
+                crate::names::quote(n),
                 chain.base_name(),
                 chain.tip_name()
             ));
@@ -85,7 +86,10 @@ pub fn joint_rows_to_task(
         .iter()
         .map(|n| {
             joint_names.iter().position(|x| x == n).ok_or_else(|| {
-                format!("joint-space samples lack joint {n:?} (need {chain_names:?}, got {joint_names:?})")
+                format!(
+                    "joint-space samples lack joint {n:?} (need {chain_names:?}, got {} joint names)",
+                    joint_names.len()
+                )
             })
         })
         .collect::<Result<_, _>>()?;

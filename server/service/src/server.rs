@@ -94,16 +94,28 @@ pub enum ServeError {
 }
 
 /// Opens the store named by `--store`: a `postgres://` / `postgresql://` URL
-/// selects PostgreSQL, anything else is the path of an embedded redb file.
+/// selects PostgreSQL, anything else is the path of an embedded redb file
+/// (with the default page cache, [`lfd_store::embedded::DEFAULT_CACHE_BYTES`]).
 pub async fn open_store(spec: &str) -> Result<Arc<dyn SkillStore>, ServeError> {
+    open_store_with_cache(spec, lfd_store::embedded::DEFAULT_CACHE_BYTES).await
+}
+
+/// [`open_store`] with an embedded store's page cache of `cache_bytes`
+/// (`--store-cache-bytes`; PostgreSQL ignores it).
+pub async fn open_store_with_cache(
+    spec: &str,
+    cache_bytes: usize,
+) -> Result<Arc<dyn SkillStore>, ServeError> {
     if spec.starts_with("postgres://") || spec.starts_with("postgresql://") {
         return open_postgres(spec).await;
     }
     let path = spec.strip_prefix("redb://").unwrap_or(spec).to_string();
-    let store = tokio::task::spawn_blocking(move || lfd_store::embedded::EmbeddedStore::open(path))
-        .await
-        .map_err(|e| ServeError::Store(e.to_string()))?
-        .map_err(|e| ServeError::Store(e.to_string()))?;
+    let store = tokio::task::spawn_blocking(move || {
+        lfd_store::embedded::EmbeddedStore::open_with_cache(path, cache_bytes)
+    })
+    .await
+    .map_err(|e| ServeError::Store(e.to_string()))?
+    .map_err(|e| ServeError::Store(e.to_string()))?;
     Ok(Arc::new(store))
 }
 
@@ -358,9 +370,11 @@ async fn serve_bound(
     }
     // Outermost: every call is observed, refused ones included. Then
     // bearer-token authentication (a no-op layer when no tokens are configured).
+    // Innermost: a panic in a handler becomes INTERNAL with a request id.
     let mut builder = builder
         .layer(RpcLayer::new(metrics.clone()))
-        .layer(crate::auth::AuthLayer::new(config.auth.clone()));
+        .layer(crate::auth::AuthLayer::new(config.auth.clone()))
+        .layer(crate::catch_panic::CatchPanicLayer);
     let router = builder
         .add_service(health)
         .add_service(reflection)

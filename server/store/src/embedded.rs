@@ -63,10 +63,22 @@ fn decode<T: serde::de::DeserializeOwned>(what: &str, bytes: &[u8]) -> Result<T,
 
 use crate::token::{bad_token, hex, unhex};
 
+/// Default size of redb's page cache, bytes (64 MiB): sized for a small pod
+/// (redb's own default is 1 GiB, which the cache fills as the file grows).
+pub const DEFAULT_CACHE_BYTES: usize = 64 * 1024 * 1024;
+
 impl EmbeddedStore {
-    /// Opens (or creates) the store file at `path`. Refuses a file written
-    /// with a newer schema version, or a file that is not a redb database.
+    /// Opens (or creates) the store file at `path` with a page cache of
+    /// [`DEFAULT_CACHE_BYTES`]. Refuses a file written with a newer schema
+    /// version, or a file that is not a redb database.
     pub fn open(path: impl AsRef<Path>) -> Result<Self, StoreError> {
+        Self::open_with_cache(path, DEFAULT_CACHE_BYTES)
+    }
+
+    /// [`EmbeddedStore::open`] with a page cache of `cache_bytes` (reads and
+    /// the write buffer share it; memory use levels off at about this much
+    /// plus the server's own).
+    pub fn open_with_cache(path: impl AsRef<Path>, cache_bytes: usize) -> Result<Self, StoreError> {
         let path = path.as_ref().to_path_buf();
         if let Some(parent) = path.parent()
             && !parent.as_os_str().is_empty()
@@ -76,9 +88,12 @@ impl EmbeddedStore {
                 StoreError::Internal(format!("cannot create directory {}: {e}", parent.display()))
             })?;
         }
-        let db = Database::create(&path).map_err(|e| {
-            StoreError::Internal(format!("cannot open store file {}: {e}", path.display()))
-        })?;
+        let db = redb::Builder::new()
+            .set_cache_size(cache_bytes)
+            .create(&path)
+            .map_err(|e| {
+                StoreError::Internal(format!("cannot open store file {}: {e}", path.display()))
+            })?;
         let tx = db.begin_write().map_err(internal)?;
         {
             let mut meta = tx.open_table(META).map_err(internal)?;

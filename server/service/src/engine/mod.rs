@@ -142,6 +142,7 @@ impl Engine {
 /// The error for a write that carries a stale etag.
 pub(crate) fn stale(id: &str, given: &str, current: &str) -> EngineError {
     EngineError::Aborted(format!(
-        "etag mismatch for skill {id}: given {given}, current is {current}; re-read the skill and retry"
+        "etag mismatch for skill {id}: given {}, current is {current}; re-read the skill and retry",
+        crate::names::quote(given)
     ))
 }

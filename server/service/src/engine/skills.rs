@@ -1,7 +1,7 @@
 //! Skill lifecycle: create, read, list, delete, revisions, rollback, aliases.
 use lfd_store::SkillRecord;
 
-use super::validate::validate_robot;
+use super::validate::{check_page_token, validate_robot};
 use super::{Engine, NewSkill, stale};
 use crate::EngineError;
 use crate::names;
@@ -59,6 +59,7 @@ impl Engine {
         } else {
             page_size.min(1000)
         };
+        check_page_token(page_token)?;
         Ok(self
             .store_ref()
             .list(size, page_token.filter(|t| !t.is_empty()))
@@ -78,6 +79,7 @@ impl Engine {
         } else {
             page_size.min(1000)
         };
+        check_page_token(page_token)?;
         Ok(self
             .store_ref()
             .revisions(&name.id, size, page_token.filter(|t| !t.is_empty()))

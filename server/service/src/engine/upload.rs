@@ -197,8 +197,8 @@ impl Upload {
         if !chunk.demonstration_id.is_empty() {
             if chunk.demonstration_id.len() > 128 {
                 return Err(EngineError::InvalidArgument(format!(
-                    "demonstration id {:?}... is longer than 128 characters",
-                    &chunk.demonstration_id[..32]
+                    "demonstration id {} is longer than 128 bytes",
+                    crate::names::quote(&chunk.demonstration_id)
                 )));
             }
             if self
@@ -207,8 +207,8 @@ impl Upload {
                 .any(|d| d.demonstration_id == chunk.demonstration_id)
             {
                 return Err(EngineError::InvalidArgument(format!(
-                    "demonstration id {:?} appears twice in the upload (its chunks must be consecutive); use a distinct id per demonstration",
-                    chunk.demonstration_id
+                    "demonstration id {} appears twice in the upload (its chunks must be consecutive); use a distinct id per demonstration",
+                    crate::names::quote(&chunk.demonstration_id)
                 )));
             }
         }
@@ -285,8 +285,9 @@ impl Upload {
                     }
                 } else if used.contains(&d.demonstration_id) {
                     return Err(EngineError::InvalidArgument(format!(
-                        "demonstration id {:?} is already stored in skill {}; use a new id or upload with replace",
-                        d.demonstration_id, record.id
+                        "demonstration id {} is already stored in skill {}; use a new id or upload with replace",
+                        crate::names::quote(&d.demonstration_id),
+                        record.id
                     )));
                 }
                 used.insert(d.demonstration_id.clone());

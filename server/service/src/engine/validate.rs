@@ -2,6 +2,8 @@
 use std::collections::HashSet;
 
 use lfd_learn::{ComponentChoice, TrainConfig};
+use lfd_plan::obstacle::MAX_COORDINATE;
+use lfd_plan::reproduce::{MAX_CONFIDENCE, MAX_MARGIN, MAX_TOOL_RADIUS};
 use lfd_plan::{Obstacle, ReproduceParams, Shape};
 use lfd_store::{RobotBinding, SkillRecord};
 
@@ -16,8 +18,8 @@ pub(super) fn validate_robot(r: &RobotBinding, dimension: usize) -> Result<(), E
     }
     if !r.model.is_empty() && r.urdf.is_empty() && r.model != "sawyer" {
         return Err(EngineError::InvalidArgument(format!(
-            "unknown robot model {:?}; the built-in model is `sawyer`, or pass URDF text",
-            r.model
+            "unknown robot model {}; the built-in model is `sawyer`, or pass URDF text",
+            crate::names::quote(&r.model)
         )));
     }
     if let Some((origin, yaw)) = &r.table {
@@ -31,8 +33,42 @@ pub(super) fn validate_robot(r: &RobotBinding, dimension: usize) -> Result<(), E
                 "table frame origin and yaw must be finite numbers".into(),
             ));
         }
+        if let Some(i) = origin.iter().position(|v| v.abs() > MAX_COORDINATE) {
+            return Err(EngineError::InvalidArgument(format!(
+                "robot.table.origin: coordinate {i} is {}, beyond the accepted range ±{MAX_COORDINATE} m",
+                origin[i]
+            )));
+        }
     }
+    if r.tip_frame.len() > MAX_FRAME_NAME_BYTES {
+        return Err(EngineError::InvalidArgument(format!(
+            "robot.tip_frame {} is longer than {MAX_FRAME_NAME_BYTES} bytes; name a link of the URDF",
+            crate::names::quote(&r.tip_frame)
+        )));
+    }
+    // The binding is used at once: the URDF must parse and the tip frame must
+    // be a link reachable from the root (the chain whose joints joint-space
+    // demonstrations name).
+    crate::robot::chain_for(r).map_err(EngineError::InvalidArgument)?;
     Ok(())
+}
+
+/// Longest accepted robot frame (link) name, bytes.
+const MAX_FRAME_NAME_BYTES: usize = 256;
+
+/// Longest page token the stores issue is far below this, bytes.
+const MAX_PAGE_TOKEN_BYTES: usize = 256;
+
+/// A page token longer than any the server issues is refused here, quoted
+/// (the store's own refusal would echo it whole).
+pub(super) fn check_page_token(token: Option<&str>) -> Result<(), EngineError> {
+    match token {
+        Some(t) if t.len() > MAX_PAGE_TOKEN_BYTES => Err(EngineError::InvalidArgument(format!(
+            "page_token {} was not issued by this server; omit it to start from the first page",
+            crate::names::quote(t)
+        ))),
+        _ => Ok(()),
+    }
 }
 
 /// Checks training options against their ranges and the data.
@@ -109,13 +145,10 @@ fn check_point(what: &str, v: &[f64], dim: usize) -> Result<(), EngineError> {
             "{what}: every number must be finite"
         )));
     }
-    Ok(())
-}
-
-fn check_size(what: &str, r: f64) -> Result<(), EngineError> {
-    if !(r.is_finite() && r > 0.0) {
+    if let Some(i) = v.iter().position(|x| x.abs() > MAX_COORDINATE) {
         return Err(EngineError::InvalidArgument(format!(
-            "{what} must be a positive finite number (metres), got {r}"
+            "{what}: coordinate {i} is {}, beyond the accepted range ±{MAX_COORDINATE} m",
+            v[i]
         )));
     }
     Ok(())
@@ -176,25 +209,30 @@ pub(super) fn validate_reproduce(
     if let Some(g) = &p.goal {
         check_point("goal", g, dim)?;
     }
-    if !(p.tool_radius.is_finite() && p.tool_radius >= 0.0) {
+    if !(p.tool_radius.is_finite() && (0.0..=MAX_TOOL_RADIUS).contains(&p.tool_radius)) {
         return Err(EngineError::InvalidArgument(format!(
-            "tool_radius must be a finite number >= 0 (metres), got {}",
+            "tool_radius must be a finite number in [0, {MAX_TOOL_RADIUS}] (metres), got {}",
             p.tool_radius
         )));
     }
-    if !(p.margin.is_finite() && p.margin >= 0.0) {
+    if !(p.margin.is_finite() && (0.0..=MAX_MARGIN).contains(&p.margin)) {
         return Err(EngineError::InvalidArgument(format!(
-            "margin must be a finite number >= 0 (metres), got {}",
+            "margin must be a finite number in [0, {MAX_MARGIN}] (metres), got {}",
             p.margin
         )));
     }
-    check_size("confidence", p.confidence)?;
+    if !(p.confidence.is_finite() && p.confidence > 0.0 && p.confidence <= MAX_CONFIDENCE) {
+        return Err(EngineError::InvalidArgument(format!(
+            "confidence must be a finite number in (0, {MAX_CONFIDENCE}] (standard deviations), got {}",
+            p.confidence
+        )));
+    }
     let mut seen = HashSet::new();
     for o in &p.obstacles {
         if !seen.insert(o.id.as_str()) {
             return Err(EngineError::InvalidArgument(format!(
-                "obstacle id {:?} is used twice; give every obstacle a distinct id",
-                o.id
+                "obstacle id {} is used twice; give every obstacle a distinct id",
+                crate::names::quote(&o.id)
             )));
         }
         validate_obstacle(o, dim)?;

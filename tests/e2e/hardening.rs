@@ -1,0 +1,303 @@
+//! Hostile and careless input over real gRPC: degenerate geometry, numbers
+//! beyond physical sense, oversized strings. Every answer is a meaningful
+//! status (never a reset stream), messages stay short, and no OK answer
+//! carries a non-finite number.
+use lfd_proto::v1 as pb;
+use tonic::Code;
+
+use crate::common::*;
+
+fn hull(id: &str, points: Vec<f64>) -> pb::Obstacle {
+    pb::Obstacle {
+        id: id.into(),
+        shape: Some(pb::obstacle::Shape::ConvexHull(pb::ConvexHull { points })),
+        height: None,
+    }
+}
+
+fn expect_invalid(r: Result<tonic::Response<pb::ReproduceResponse>, tonic::Status>, needle: &str) {
+    let e = r.expect_err("must be refused");
+    assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
+    assert!(
+        e.message().contains(needle),
+        "message {:?} should mention {needle:?}",
+        e.message()
+    );
+}
+
+/// Coincident, collinear and coplanar hull points are INVALID_ARGUMENT in
+/// 2-D and 3-D (coincident 2-D points used to panic inside the hull builder).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn degenerate_hulls_are_invalid_argument() {
+    let srv = InProc::start().await;
+    let mut c = srv.client().await;
+    let sc = scenario("sweep-0.json");
+    trained_skill(&mut c, "flat", &sc).await;
+    let sc3 = scenario("sweep-3d-0.json");
+    trained_skill(&mut c, "solid", &sc3).await;
+    let cases: Vec<(&str, Vec<f64>, &str)> = vec![
+        ("flat", [0.1, 0.1].repeat(3), "coincide"),
+        ("flat", [0.1, 0.1].repeat(50), "coincide"),
+        ("flat", vec![0.0, 0.0, 0.1, 0.1, 0.2, 0.2], "collinear"),
+        ("solid", [0.1, 0.1, 0.1].repeat(4), "coincide"),
+        (
+            "solid",
+            vec![0.0, 0.0, 0.0, 0.1, 0.1, 0.1, 0.2, 0.2, 0.2, 0.3, 0.3, 0.3],
+            "collinear",
+        ),
+        (
+            "solid",
+            vec![0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 0.1, 0.0, 0.1, 0.1, 0.0],
+            "coplanar",
+        ),
+    ];
+    for (skill, points, needle) in cases {
+        let sc = if skill == "flat" { &sc } else { &sc3 };
+        let mut rq = reproduce_request(skill, sc);
+        rq.obstacles = vec![hull("h", points)];
+        expect_invalid(c.reproduce(rq).await, needle);
+    }
+    // The server is still up and answers a good request.
+    let r = c.reproduce(reproduce_request("flat", &sc)).await.unwrap();
+    assert_eq!(r.into_inner().trajectory.len(), sc.steps as usize);
+}
+
+fn all_finite(r: &pb::ReproduceResponse) -> bool {
+    r.trajectory.iter().all(|w| {
+        w.t.is_finite()
+            && w.position.iter().all(|x| x.is_finite())
+            && w.velocity.iter().all(|x| x.is_finite())
+            && w.acceleration.iter().all(|x| x.is_finite())
+    })
+}
+
+/// Sizes, coordinates, tool radius and margin beyond physical sense are
+/// INVALID_ARGUMENT naming the field (1e308 used to give NaN waypoints in an
+/// OK answer); whatever is accepted is answered with finite numbers only.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn numbers_beyond_physical_sense_are_refused() {
+    let srv = InProc::start().await;
+    let mut c = srv.client().await;
+    let sc = scenario("sweep-0.json");
+    trained_skill(&mut c, "flat", &sc).await;
+    let sc3 = scenario("sweep-3d-0.json");
+    trained_skill(&mut c, "solid", &sc3).await;
+    let sphere = |center: Vec<f64>, radius: f64| pb::Obstacle {
+        id: "s".into(),
+        shape: Some(pb::obstacle::Shape::Sphere(pb::Sphere { center, radius })),
+        height: None,
+    };
+    let mut rq = reproduce_request("flat", &sc);
+    rq.obstacles = vec![sphere(vec![0.1, 0.1], 1e308)];
+    expect_invalid(c.reproduce(rq.clone()).await, "radius");
+    rq.obstacles = vec![sphere(vec![1e308, 0.1], 0.01)];
+    expect_invalid(c.reproduce(rq.clone()).await, "center");
+    let mut rq = reproduce_request("flat", &sc);
+    rq.goal = vec![0.0, -1e9];
+    expect_invalid(c.reproduce(rq).await, "goal");
+    let mut rq = reproduce_request("solid", &sc3);
+    rq.tool_radius = Some(1e308);
+    expect_invalid(c.reproduce(rq.clone()).await, "tool_radius");
+    rq.tool_radius = None;
+    rq.margin = Some(1e308);
+    expect_invalid(c.reproduce(rq.clone()).await, "margin");
+    rq.margin = None;
+    rq.confidence = 1e308;
+    expect_invalid(c.reproduce(rq).await, "confidence");
+
+    // Values at the edges of the accepted ranges: refused or finite, never NaN.
+    for (radius, tool, margin) in [(10.0, 1.0, 1.0), (1e-12, 0.0, 0.0), (5.0, 0.5, 1e-9)] {
+        for (skill, s, center) in [
+            ("flat", &sc, vec![0.05, 0.05]),
+            ("solid", &sc3, vec![0.05, 0.05, 0.05]),
+        ] {
+            let mut rq = reproduce_request(skill, s);
+            rq.obstacles = vec![sphere(center, radius)];
+            rq.tool_radius = Some(tool);
+            rq.margin = Some(margin);
+            match c.reproduce(rq).await {
+                Ok(r) => assert!(
+                    all_finite(r.get_ref()),
+                    "{skill} r={radius}: non-finite answer"
+                ),
+                Err(e) => assert!(
+                    matches!(e.code(), Code::InvalidArgument | Code::FailedPrecondition),
+                    "{skill} r={radius}: {e:?}"
+                ),
+            }
+        }
+    }
+}
+
+/// Refused with `code`, a message under 1 KiB that quotes only a prefix of
+/// the long input and says how long it was.
+fn expect_short<T: std::fmt::Debug>(r: Result<T, tonic::Status>, code: Code, bytes: usize) {
+    let e = r.expect_err("must be refused");
+    assert_eq!(
+        e.code(),
+        code,
+        "{}",
+        &e.message()[..e.message().len().min(200)]
+    );
+    assert!(
+        e.message().len() < 1024,
+        "status message of {} bytes",
+        e.message().len()
+    );
+    assert!(
+        e.message().contains(&format!("…({bytes} bytes)")),
+        "{}",
+        e.message()
+    );
+}
+
+/// A 1 MiB name, etag, alias, page token or obstacle id comes back as a short
+/// quoted prefix: status messages stay under 1 KiB (default clients refuse
+/// larger trailers and report something else).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn long_input_gives_short_messages() {
+    let srv = InProc::start().await;
+    let mut c = srv.client().await;
+    let mib = "a".repeat(1 << 20);
+    let r = c
+        .get_skill(pb::GetSkillRequest {
+            name: mib.clone(),
+            revision: 0,
+        })
+        .await;
+    expect_short(r, Code::InvalidArgument, 1 << 20);
+    let r = c
+        .create_skill(pb::CreateSkillRequest {
+            skill_id: format!("skills/{mib}"),
+            skill: Some(pb::Skill {
+                dimension: 2,
+                ..Default::default()
+            }),
+        })
+        .await;
+    expect_short(r, Code::InvalidArgument, (1 << 20) + 7);
+    let s = create(&mut c, "short", 2).await;
+    let r = c
+        .delete_skill(pb::DeleteSkillRequest {
+            name: s.name.clone(),
+            etag: mib.clone(),
+        })
+        .await;
+    expect_short(r, Code::Aborted, 1 << 20);
+    let r = c
+        .set_skill_alias(pb::SetSkillAliasRequest {
+            name: s.name.clone(),
+            alias: mib.clone(),
+            revision: 1,
+            etag: String::new(),
+        })
+        .await;
+    expect_short(r, Code::InvalidArgument, 1 << 20);
+    let r = c
+        .get_skill(pb::GetSkillRequest {
+            name: format!("short@{mib}"),
+            revision: 0,
+        })
+        .await;
+    expect_short(r, Code::InvalidArgument, 1 << 20);
+    let r = c
+        .list_skills(pb::ListSkillsRequest {
+            page_size: 1,
+            page_token: mib.clone(),
+        })
+        .await;
+    expect_short(r, Code::InvalidArgument, 1 << 20);
+    let r = c
+        .list_skill_revisions(pb::ListSkillRevisionsRequest {
+            name: s.name.clone(),
+            page_size: 1,
+            page_token: mib.clone(),
+        })
+        .await;
+    expect_short(r, Code::InvalidArgument, 1 << 20);
+    let mut rq = pb::ReproduceRequest {
+        name: s.name.clone(),
+        ..Default::default()
+    };
+    rq.obstacles = vec![pb::Obstacle {
+        id: mib.clone(),
+        shape: None,
+        height: None,
+    }];
+    expect_short(c.reproduce(rq).await, Code::InvalidArgument, 1 << 20);
+    // Upload: a later message naming another (long) skill.
+    let mut msgs = upload_messages(&s.name, &s.etag, &[vec![vec![0.0, 0.0, 0.0]; 3]], 1);
+    msgs[1].skill = mib.clone();
+    let r = c.upload_demonstrations(futures::stream::iter(msgs)).await;
+    expect_short(r, Code::InvalidArgument, 1 << 20);
+}
+
+/// CreateSkill checks the robot binding at once: a URDF that does not parse
+/// and a tip frame that is not a link are INVALID_ARGUMENT, nothing is created.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_robot_bindings_are_refused_at_create() {
+    let srv = InProc::start().await;
+    let mut c = srv.client().await;
+    let table = Some(pb::TableFrame {
+        origin: vec![0.6, 0.0, -0.1],
+        yaw: 0.0,
+    });
+    let cases = [
+        ("urdf", "<robot name=\"x\"><link name=", "", "robot binding"),
+        ("tip", "", "no_such_link", "no_such_link"),
+        ("longtip", "", &"l".repeat(10_000)[..], "tip_frame"),
+    ];
+    for (id, urdf, tip, needle) in cases {
+        let r = c
+            .create_skill(pb::CreateSkillRequest {
+                skill_id: id.into(),
+                skill: Some(pb::Skill {
+                    dimension: 2,
+                    robot: Some(pb::RobotBinding {
+                        model: if urdf.is_empty() {
+                            "sawyer".into()
+                        } else {
+                            String::new()
+                        },
+                        urdf: urdf.into(),
+                        tip_frame: tip.into(),
+                        table: table.clone(),
+                    }),
+                    ..Default::default()
+                }),
+            })
+            .await;
+        let e = r.expect_err("must be refused");
+        assert_eq!(e.code(), Code::InvalidArgument, "{id}: {e:?}");
+        assert!(e.message().contains(needle), "{id}: {}", e.message());
+        assert!(
+            e.message().len() < 1024,
+            "{id}: {} bytes",
+            e.message().len()
+        );
+        let g = c
+            .get_skill(pb::GetSkillRequest {
+                name: id.into(),
+                revision: 0,
+            })
+            .await
+            .unwrap_err();
+        assert_eq!(g.code(), Code::NotFound, "{id} was created");
+    }
+    // The built-in model with its default tip frame is accepted.
+    c.create_skill(pb::CreateSkillRequest {
+        skill_id: "arm".into(),
+        skill: Some(pb::Skill {
+            dimension: 2,
+            robot: Some(pb::RobotBinding {
+                model: "sawyer".into(),
+                urdf: String::new(),
+                tip_frame: String::new(),
+                table,
+            }),
+            ..Default::default()
+        }),
+    })
+    .await
+    .expect("sawyer binding accepted");
+}
