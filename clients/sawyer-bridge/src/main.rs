@@ -99,6 +99,11 @@ pub struct Args {
     /// Print the trajectory instead of moving the robot.
     #[arg(long)]
     pub dry_run: bool,
+    /// Move the robot even when the service's verification of the plan failed
+    /// (a collision of the tool or of a link): by default such a plan is
+    /// refused before anything is sent.
+    #[arg(long)]
+    pub allow_failed: bool,
     /// Machine-readable output.
     #[arg(long)]
     pub json: bool,
@@ -276,6 +281,12 @@ async fn reproduce(args: &Args) -> anyhow::Result<Reproduction> {
     if let Some(v) = &resp.verification
         && !v.success
     {
+        if !args.dry_run && !args.allow_failed {
+            return Err(anyhow!(
+                "the service's verification of {name} failed: {}; nothing sent to the robot (--allow-failed runs it anyway)",
+                v.reason
+            ));
+        }
         eprintln!("warning: the service's verification failed: {}", v.reason);
     }
     let joints = match &resp.joint_trajectory {
