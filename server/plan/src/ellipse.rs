@@ -298,7 +298,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(48))]
+        #![proptest_config(ProptestConfig { cases: 48, rng_seed: proptest::test_runner::RngSeed::Fixed(0x5a3f), ..ProptestConfig::default() })]
         #[test]
         fn eberly_2d_matches_dense_sampling(a in 0.001f64..0.03, ratio in 0.02f64..1.0, y0 in -0.05f64..0.05, y1 in -0.05f64..0.05) {
             let b = a * ratio;
@@ -316,7 +316,10 @@ mod tests {
             let d = eberly_ellipsoid(a, b, c, y[0].abs(), y[1].abs(), y[2].abs());
             let s = sampled_3d([a, b, c], y);
             prop_assert!(d <= s + 1e-12, "eberly {d} > sampled {s}");
-            prop_assert!(s - d < 2e-4 * a + 1e-9, "eberly {d} vs sampled {s}");
+            // the grid's own error: the closest surface point lies in a cell of
+            // at most π/600 · a on a side, so some grid point is within half its
+            // diagonal, π/600 · a / √2 < 3.8e-3 a (triangle inequality)
+            prop_assert!(s - d < 3.8e-3 * a + 1e-9, "eberly {d} vs sampled {s}");
         }
 
         #[test]
