@@ -93,7 +93,7 @@ BASE_S=$(since "$t")
 # ---- 3. client binaries on the host -------------------------------------------------
 if [ ! -x "$LFD" ]; then
   log "building the lfd CLI ($LFD)"
-  cargo build --locked -p lfd-cli --bin lfd
+  cargo build --locked --workspace --bins
 fi
 [ -x "$LFD" ] || die "no lfd CLI at $LFD"
 

@@ -8,7 +8,9 @@ HERE=$PWD
 ROOT="$(cd ../.. && pwd)"
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$ROOT/target}"
 BUILD="${LFD_CPP_BUILD:-$CARGO_TARGET_DIR/cpp-client}"
-(cd "$ROOT" && cargo build --locked -p lfd-service --bin lfd-server)
+# the workspace's binaries as the suite's build step makes them (-p alone would
+# unify dependency features differently and rebuild them)
+(cd "$ROOT" && cargo build --locked --workspace --bins)
 SERVER_BIN="$CARGO_TARGET_DIR/debug/lfd-server"
 
 echo "c++ client: cmake configure + build in $BUILD"

@@ -14,7 +14,9 @@ HERE=$PWD
 ROOT="$(cd ../.. && pwd)"
 PY=${PYTHON:-python3}
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$ROOT/target}"
-(cd "$ROOT" && cargo build --locked -p lfd-service --bin lfd-server)
+# the workspace's binaries as the suite's build step makes them (-p alone would
+# unify dependency features differently and rebuild them)
+(cd "$ROOT" && cargo build --locked --workspace --bins)
 export LFD_SERVER_BIN="$CARGO_TARGET_DIR/debug/lfd-server"
 WORK=$(mktemp -d "${TMPDIR:-/tmp}/lfd-python.XXXXXX")
 trap 'rm -rf "$WORK"' EXIT
