@@ -55,19 +55,7 @@ pub async fn create(
     dimension: i32,
     description: &str,
 ) -> Result<pb::Skill> {
-    let r = c
-        .create_skill(pb::CreateSkillRequest {
-            skill_id: id.to_string(),
-            skill: Some(pb::Skill {
-                dimension,
-                description: description.to_string(),
-                ..Default::default()
-            }),
-        })
-        .await?;
-    r.into_inner()
-        .skill
-        .ok_or_else(|| no_reply("server returned no skill"))
+    create_skill(c, id, dimension, description, None).await
 }
 
 /// Creates an empty skill bound to a robot.
@@ -78,13 +66,24 @@ pub async fn create_bound(
     description: &str,
     robot: pb::RobotBinding,
 ) -> Result<pb::Skill> {
+    create_skill(c, id, dimension, description, Some(robot)).await
+}
+
+/// CreateSkill with an optional robot binding.
+async fn create_skill(
+    c: &mut Client,
+    id: &str,
+    dimension: i32,
+    description: &str,
+    robot: Option<pb::RobotBinding>,
+) -> Result<pb::Skill> {
     let r = c
         .create_skill(pb::CreateSkillRequest {
             skill_id: id.to_string(),
             skill: Some(pb::Skill {
                 dimension,
                 description: description.to_string(),
-                robot: Some(robot),
+                robot,
                 ..Default::default()
             }),
         })
