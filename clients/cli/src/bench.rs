@@ -32,9 +32,14 @@ use std::time::{Duration, Instant};
 /// Options of `lfd bench`.
 #[derive(Args, Debug)]
 pub struct BenchArgs {
-    /// Scenario file.
-    #[arg(long)]
-    pub scenario: PathBuf,
+    /// Scenario file (default: the `--moving` one).
+    #[arg(long, required_unless_present = "moving")]
+    pub scenario: Option<PathBuf>,
+    /// Also run a moving scenario's closed loop (100 Hz scene updates over
+    /// the `Track` stream of an in-process server) and report the replan
+    /// latency.
+    #[arg(long, value_name = "FILE")]
+    pub moving: Option<PathBuf>,
     /// Repeats of the fit, GMR and reproduce measurements.
     #[arg(long, default_value_t = 11)]
     pub repeats: usize,
@@ -91,7 +96,24 @@ fn bench_k(sc: &crate::scen::Scenario) -> usize {
 
 /// Runs every measurement and returns the JSON document.
 pub async fn run(a: &BenchArgs, ui: &Ui) -> Result<Value> {
-    let sc = scen::load(&a.scenario)?;
+    let file = a
+        .scenario
+        .as_ref()
+        .or(a.moving.as_ref())
+        .context("give --scenario FILE or --moving FILE")?;
+    let sc = scen::load(file)?;
+    let moving = match &a.moving {
+        Some(m) => {
+            let msc = scen::load(m)?;
+            anyhow::ensure!(
+                msc.is_moving(),
+                "{}: no obstacle has a `motion`; --moving needs a moving scenario",
+                m.display()
+            );
+            Some(msc)
+        }
+        None => None,
+    };
     let repeats = a.repeats.max(1);
 
     // fit
@@ -194,8 +216,47 @@ pub async fn run(a: &BenchArgs, ui: &Ui) -> Result<Value> {
         out["rpc"] = rpc;
         out["empty_rpc"] = empty;
     }
+    if let Some(msc) = &moving {
+        out["moving"] = bench_moving(msc, ui).await?;
+    }
     out["scenario"] = json!(sc.name);
     Ok(out)
+}
+
+/// The closed loop of a moving scenario against an in-process server: the
+/// round-trip latency of every scene update (update sent → new plan in).
+async fn bench_moving(sc: &crate::scen::Scenario, ui: &Ui) -> Result<Value> {
+    ui.line(format!("bench: closed loop of {}", sc.name));
+    let srv = InProcServer::start().await?;
+    let run = async {
+        let mut client = rpc::connect(&srv.url).await?;
+        let quiet = Ui {
+            json: true,
+            tty: false,
+        };
+        scen::run_via_rpc(&mut client, &quiet, sc, MethodArg::Adaptive, true).await
+    }
+    .await;
+    srv.shutdown().await;
+    let run = run?;
+    let cl = run
+        .closed_loop
+        .context("the moving scenario ran without a closed loop")?;
+    use crate::moving::percentile as pct;
+    let v = &run.repro.verification;
+    Ok(json!({
+        "p50_s": pct(&cl.latencies, 0.5),
+        "p99_s": pct(&cl.latencies, 0.99),
+        "updates": cl.latencies.len(),
+        "server_p50_s": pct(&cl.server_latencies, 0.5),
+        "server_p99_s": pct(&cl.server_latencies, 0.99),
+        "arrived": cl.arrived,
+        "stopped": cl.stopped,
+        "executed_s": cl.executed.last().map(|e| e.0).unwrap_or(0.0),
+        "min_clearance": v.min_clearance,
+        "success": v.success,
+        "scenario": sc.name,
+    }))
 }
 
 /// The BIC sweep K = 1..10 over `rows` (each K fitted as the fit workload
@@ -380,6 +441,18 @@ pub fn table(v: &Value) -> String {
             "| empty RPC (health Check) p50 / p99 | {} / {} |\n",
             fmt_s(&v["empty_rpc"]["p50_s"]),
             fmt_s(&v["empty_rpc"]["p99_s"])
+        ));
+    }
+    if v.get("moving").is_some() {
+        let m = &v["moving"];
+        s.push_str(&format!(
+            "| closed loop of {}: {} updates, replan p50 / p99 (server share) | {} / {} ({} / {}) |\n",
+            m["scenario"].as_str().unwrap_or("?"),
+            m["updates"],
+            fmt_s(&m["p50_s"]),
+            fmt_s(&m["p99_s"]),
+            fmt_s(&m["server_p50_s"]),
+            fmt_s(&m["server_p99_s"]),
         ));
     }
     s

@@ -43,7 +43,8 @@ pub fn obstacle_to_pb(o: &Obstacle) -> pb::Obstacle {
     }
 }
 
-fn waypoints(w: &[pb::Waypoint]) -> Vec<Waypoint> {
+/// Proto waypoints → domain waypoints.
+pub fn waypoints(w: &[pb::Waypoint]) -> Vec<Waypoint> {
     w.iter()
         .map(|w| Waypoint {
             t: w.t,
@@ -56,8 +57,25 @@ fn waypoints(w: &[pb::Waypoint]) -> Vec<Waypoint> {
 
 /// Proto Reproduce response → domain reproduction (plus timing `(train_s, reproduce_s)`).
 pub fn response_to_domain(r: &pb::ReproduceResponse) -> (Reproduction, (f64, f64)) {
-    let v = r.verification.clone().unwrap_or_default();
-    let verification = Verification {
+    let verification = verification_to_domain(&r.verification.clone().unwrap_or_default());
+    let timing = r
+        .timing
+        .map(|t| (t.train_s, t.reproduce_s))
+        .unwrap_or((0.0, 0.0));
+    (
+        Reproduction {
+            trajectory: waypoints(&r.trajectory),
+            reference: waypoints(&r.reference),
+            verification,
+        },
+        timing,
+    )
+}
+
+/// Proto verification → domain verification (the tool's clearances only;
+/// per-link whole-arm entries stay in the proto).
+pub fn verification_to_domain(v: &pb::Verification) -> Verification {
+    Verification {
         success: v.success,
         min_clearance: v.min_clearance,
         goal_error: v.goal_error,
@@ -82,19 +100,7 @@ pub fn response_to_domain(r: &pb::ReproduceResponse) -> (Reproduction, (f64, f64
         peak_acceleration: v.peak_acceleration,
         peak_jerk: v.peak_jerk,
         duration_ratio: v.duration_ratio,
-    };
-    let timing = r
-        .timing
-        .map(|t| (t.train_s, t.reproduce_s))
-        .unwrap_or((0.0, 0.0));
-    (
-        Reproduction {
-            trajectory: waypoints(&r.trajectory),
-            reference: waypoints(&r.reference),
-            verification,
-        },
-        timing,
-    )
+    }
 }
 
 fn num(x: f64) -> Value {

@@ -15,6 +15,7 @@ mod convert;
 mod demo_csv;
 mod exit;
 mod inproc;
+mod moving;
 mod plot;
 mod rpc;
 mod scen;
@@ -562,7 +563,7 @@ async fn run(cli: Cli) -> Result<Exit> {
             allow_failed,
         }) => {
             let sc = scen::load(&file)?;
-            let (repro, timing, model) = match &server {
+            let run = match &server {
                 Some(u) => {
                     let mut client = rpc::connect(u).await?;
                     scen::run_via_rpc(&mut client, &ui, &sc, method, !keep).await?
@@ -575,17 +576,22 @@ async fn run(cli: Cli) -> Result<Exit> {
                     out?
                 }
             };
+            let repro = &run.repro;
             if let Some(p) = &plot {
-                plot::write(
-                    p,
-                    &plot::Figure::from_parts(Some(&sc), model.as_ref(), Some(&repro), 2.0),
-                )?;
+                plot::write(p, &plot::Figure::of_run(&sc, &run, 2.0))?;
                 ui.line(format!("wrote {}", p.display()));
             }
             if cli.json {
-                print_json(&reproduction_json(&repro, timing.0, timing.1));
+                let mut doc = reproduction_json(repro, run.timing.0, run.timing.1);
+                if let Some(cl) = &run.closed_loop {
+                    moving::add_json(&mut doc, cl);
+                }
+                print_json(&doc);
             } else {
-                print_summary(&repro, timing.1);
+                print_summary(repro, run.timing.1);
+                if let Some(cl) = &run.closed_loop {
+                    println!("{}", moving::summary(cl, &repro.verification));
+                }
             }
             // A moving scenario exits 0 whatever happened (its figures tell);
             // a static plan that failed its verification exits 3.
@@ -617,8 +623,7 @@ async fn run(cli: Cli) -> Result<Exit> {
                 let mut client = rpc::connect(&srv.url).await?;
                 let out = scen::run_via_rpc(&mut client, &ui, &sc, a.method, false).await;
                 srv.shutdown().await;
-                let (repro, _, model) = out?;
-                plot::Figure::from_parts(Some(&sc), model.as_ref(), Some(&repro), a.confidence)
+                plot::Figure::of_run(&sc, &out?, a.confidence)
             } else {
                 let name = a
                     .name

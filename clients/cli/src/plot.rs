@@ -47,6 +47,15 @@ pub struct Figure {
     pub success: Option<bool>,
     /// 3-D scene projected to x-y.
     pub projected: bool,
+    /// What a simulated robot executed in a moving scenario's closed loop.
+    pub executed: Vec<P2>,
+    /// The moving obstacles where their motion ends (drawn faint).
+    pub ghosts: Vec<Obstacle>,
+    /// The path of each moving obstacle's centre over its motion.
+    pub obstacle_paths: Vec<Vec<P2>>,
+    /// Per moving obstacle, the instant of its closest approach to the
+    /// executed motion: the obstacle then, the robot then, and the time.
+    pub closest: Vec<(Obstacle, P2, f64)>,
 }
 
 fn xy(p: &[f64]) -> P2 {
@@ -117,6 +126,40 @@ impl Figure {
         f
     }
 
+    /// The figure of a `scenario run`: for a moving scenario the obstacles
+    /// are drawn where they start (solid) and where their motion ends
+    /// (faint), with the paths of their centres, and the executed motion
+    /// beside the plan at t = 0.
+    pub fn of_run(sc: &Scenario, run: &crate::scen::ScenarioRun, confidence: f64) -> Self {
+        let mut f = Self::from_parts(Some(sc), run.model.as_ref(), Some(&run.repro), confidence);
+        let Some(cl) = &run.closed_loop else {
+            return f;
+        };
+        f.executed = cl.executed.iter().map(|(_, p)| xy(p)).collect();
+        let end = sc.motion_end();
+        for (i, m) in sc.motions.iter().enumerate() {
+            let Some(m) = m else { continue };
+            f.ghosts.push(sc.obstacles_at(end)[i].clone());
+            let c = obstacle_centre(&sc.obstacles[i]);
+            let gap = |(t, p): &(f64, Vec<f64>)| {
+                let o = m.offset_at(*t);
+                let q = xy(p);
+                (q[0] - c[0] - o[0]).hypot(q[1] - c[1] - o[1])
+            };
+            if let Some(e) = cl.executed.iter().min_by(|a, b| gap(a).total_cmp(&gap(b))) {
+                f.closest
+                    .push((sc.obstacles_at(e.0)[i].clone(), xy(&e.1), e.0));
+            }
+            f.obstacle_paths.push(
+                m.entries()
+                    .iter()
+                    .map(|e| [c[0] + e.offset[0], c[1] + e.offset[1]])
+                    .collect(),
+            );
+        }
+        f
+    }
+
     /// Replaces the obstacles.
     pub fn set_obstacles(&mut self, o: &[Obstacle]) {
         self.obstacles = o.to_vec();
@@ -136,10 +179,11 @@ impl Figure {
         }
         self.reference.iter().for_each(|&p| add(p, 0.0));
         self.trajectory.iter().for_each(|&p| add(p, 0.0));
+        self.executed.iter().for_each(|&p| add(p, 0.0));
         for e in &self.ellipses {
             add(e.center, e.axes[0]);
         }
-        for o in &self.obstacles {
+        for o in self.obstacles.iter().chain(&self.ghosts) {
             match &o.shape {
                 Shape::Sphere { center, radius } => add(xy(center), *radius),
                 Shape::Box {
@@ -210,7 +254,10 @@ impl Figure {
                 } else {
                     px([lo[0], v])
                 };
-                let label = format!("{:.0}", v * 1e3);
+                let label = match format!("{:.0}", v * 1e3) {
+                    z if z == "-0" => "0".to_string(),
+                    l => l,
+                };
                 if k == 0 {
                     let _ = writeln!(
                         o,
@@ -253,10 +300,34 @@ impl Figure {
             r#"<defs><clipPath id="frame"><rect x="{M}" y="{M}" width="{w}" height="{w}"/></clipPath></defs><g clip-path="url(#frame)">"#,
             w = W - 2.0 * M
         );
-        // Obstacles.
-        for ob in &self.obstacles {
-            let style =
-                r##"fill="#d62728" fill-opacity="0.35" stroke="#a01010" stroke-width="1.5""##;
+        // Obstacles: where moving ones end (faint, unlabelled), their
+        // centres' paths, then every obstacle where it starts.
+        const SOLID: &str =
+            r##"fill="#d62728" fill-opacity="0.35" stroke="#a01010" stroke-width="1.5""##;
+        const FAINT: &str = r##"fill="#d62728" fill-opacity="0.10" stroke="#a01010" stroke-width="1" stroke-dasharray="4 3""##;
+        const CLOSEST: &str =
+            r##"fill="none" stroke="#ff7f0e" stroke-width="1.6" stroke-dasharray="5 2""##;
+        let drawn = self
+            .ghosts
+            .iter()
+            .map(|o| (o, FAINT, false))
+            .chain(self.closest.iter().map(|c| (&c.0, CLOSEST, false)))
+            .chain(self.obstacles.iter().map(|o| (o, SOLID, true)));
+        for path in &self.obstacle_paths {
+            let _ = writeln!(
+                o,
+                r##"<polyline points="{}" fill="none" stroke="#a01010" stroke-width="1.2" stroke-dasharray="2 3"/>"##,
+                poly(path)
+            );
+            if let Some(&last) = path.last() {
+                let (x, y) = px(last);
+                let _ = writeln!(
+                    o,
+                    r##"<circle cx="{x:.1}" cy="{y:.1}" r="2.5" fill="#a01010"/>"##
+                );
+            }
+        }
+        for (ob, style, label) in drawn {
             let label_at: P2 = match &ob.shape {
                 Shape::Sphere { center, radius } => {
                     let (x, y) = px(xy(center));
@@ -299,6 +370,9 @@ impl Figure {
                     ]
                 }
             };
+            if !label {
+                continue;
+            }
             let (x, y) = px(label_at);
             let _ = writeln!(
                 o,
@@ -367,6 +441,22 @@ impl Figure {
                 y + 4.0
             );
         }
+        if !self.executed.is_empty() {
+            let _ = writeln!(
+                o,
+                r##"<polyline points="{}" fill="none" stroke="#1f77b4" stroke-width="1.3"/>"##,
+                poly(&self.executed)
+            );
+        }
+        for (_, robot, t) in &self.closest {
+            let (x, y) = px(*robot);
+            let _ = writeln!(
+                o,
+                r##"<circle cx="{x:.1}" cy="{y:.1}" r="3.5" fill="#ff7f0e"/><text x="{:.1}" y="{:.1}" font-size="11" fill="#c05000">closest at {t:.2} s</text>"##,
+                x + 6.0,
+                y - 6.0
+            );
+        }
         let _ = writeln!(o, "</g>");
         // Title and legend.
         let status = match self.success {
@@ -380,14 +470,36 @@ impl Figure {
             xml(&self.title)
         );
         let conf = format!("GMM components ({}σ)", self.confidence);
-        let legend: [(&str, &str, &str); 6] = [
+        let moving = !self.executed.is_empty();
+        let mut legend: Vec<(&str, &str, &str)> = vec![
             ("#7f7f7f", "1", "demonstrations"),
             ("#1f77b4", "0.5", &conf),
             ("#ff7f0e", "0.5", "adjusted components"),
             ("#000", "1", "reference (no obstacles)"),
-            ("#2ca02c", "1", "reproduction"),
-            ("#d62728", "0.35", "obstacles"),
+            (
+                "#2ca02c",
+                "1",
+                if moving {
+                    "plan at t = 0"
+                } else {
+                    "reproduction"
+                },
+            ),
+            (
+                "#d62728",
+                "0.35",
+                if moving {
+                    "obstacles at t = 0"
+                } else {
+                    "obstacles"
+                },
+            ),
         ];
+        if moving {
+            legend.push(("#1f77b4", "1", "executed (closed loop)"));
+            legend.push(("#d62728", "0.12", "where moving obstacles end"));
+            legend.push(("#ff7f0e", "1", "closest approach"));
+        }
         let mut lx = M;
         let mut ly = W + 8.0;
         for (c, op, t) in legend {
@@ -407,6 +519,22 @@ impl Figure {
         }
         o.push_str("</svg>\n");
         o
+    }
+}
+
+/// A point inside an obstacle's x-y outline (its centre, or the mean of its
+/// defining points), where its motion path is drawn from.
+fn obstacle_centre(ob: &Obstacle) -> P2 {
+    match &ob.shape {
+        Shape::Sphere { center, .. } | Shape::Box { center, .. } => xy(center),
+        Shape::Capsule { a, b, .. } => [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0],
+        Shape::ConvexHull { points } => {
+            let n = points.len().max(1) as f64;
+            [
+                points.iter().map(|p| p[0]).sum::<f64>() / n,
+                points.iter().map(|p| p[1]).sum::<f64>() / n,
+            ]
+        }
     }
 }
 

@@ -3,6 +3,7 @@
 use crate::MethodArg;
 use crate::convert::{obstacle_to_pb, response_to_domain};
 use crate::demo_csv::{DemoFile, Space};
+use crate::moving::{self, ClosedLoop};
 use crate::rpc::{self, Client, KChoice};
 use crate::ui::Ui;
 use anyhow::{Context, Result};
@@ -131,16 +132,30 @@ pub fn reproduce_request(sc: &Scenario, name: &str, method: MethodArg) -> pb::Re
     }
 }
 
-/// Creates a fresh skill, uploads, trains and reproduces through `client`.
-/// Returns the reproduction, its timing `(train_s, reproduce_s)` and the model.
-/// With `cleanup` the skill is deleted afterwards.
+/// What `scenario run` produced.
+pub struct ScenarioRun {
+    /// The reproduction: for a moving scenario, the plan at t = 0 with the
+    /// verification of what the simulated robot executed.
+    pub repro: Reproduction,
+    /// `(train_s, reproduce_s)`; for a moving scenario `reproduce_s` is the
+    /// time to the plan at t = 0.
+    pub timing: (f64, f64),
+    /// The trained model.
+    pub model: Option<pb::Model>,
+    /// The closed loop of a moving scenario.
+    pub closed_loop: Option<ClosedLoop>,
+}
+
+/// Creates a fresh skill, uploads, trains and reproduces through `client`:
+/// one `Reproduce` for a static scenario, the closed loop over `Track` for
+/// a moving one. With `cleanup` the skill is deleted afterwards.
 pub async fn run_via_rpc(
     client: &mut Client,
     ui: &Ui,
     sc: &Scenario,
     method: MethodArg,
     cleanup: bool,
-) -> Result<(Reproduction, (f64, f64), Option<pb::Model>)> {
+) -> Result<ScenarioRun> {
     let id = fresh_skill_id(sc);
     let skill = rpc::create(
         client,
@@ -157,19 +172,65 @@ pub async fn run_via_rpc(
         if let Some(r) = &trained.training_report {
             ui.line(rpc::report_table(r).trim_end());
         }
+        if sc.is_moving() {
+            return closed_loop(client, ui, sc, &name, trained.model).await;
+        }
         ui.line("reproducing");
         let r = client
             .reproduce(reproduce_request(sc, &name, method))
             .await?
             .into_inner();
         let (repro, timing) = response_to_domain(&r);
-        Ok::<_, anyhow::Error>((repro, timing, trained.model))
+        Ok::<_, anyhow::Error>(ScenarioRun {
+            repro,
+            timing,
+            model: trained.model,
+            closed_loop: None,
+        })
     }
     .await;
     if cleanup && let Err(e) = rpc::delete(client, &name).await {
         ui.line(format!("warning: could not delete {name}: {e}"));
     }
     out
+}
+
+/// The closed loop of a moving scenario on the trained skill `name`, and
+/// the verification of what was executed against each obstacle where it
+/// was at each instant (deviation measured from the obstacle-free GMR mean).
+async fn closed_loop(
+    client: &mut Client,
+    ui: &Ui,
+    sc: &Scenario,
+    name: &str,
+    model: Option<pb::Model>,
+) -> Result<ScenarioRun> {
+    let mut free = reproduce_request(sc, name, MethodArg::None);
+    free.obstacles.clear();
+    let r = client.reproduce(free).await?.into_inner();
+    let (mean, (train_s, _)) = response_to_domain(&r);
+    let run = moving::run(client, ui, sc, name).await?;
+    let reference: Vec<Vec<f64>> = mean.reference.iter().map(|w| w.position.clone()).collect();
+    let goal = match &sc.goal {
+        Some(g) => g.clone(),
+        None => mean
+            .trajectory
+            .last()
+            .map(|w| w.position.clone())
+            .context("the GMR mean has no waypoints")?,
+    };
+    let verification =
+        lfd_scenario::verify_executed(sc, &run.executed, &reference, &goal, run.stopped)?;
+    Ok(ScenarioRun {
+        repro: Reproduction {
+            trajectory: run.first_plan.clone(),
+            reference: mean.reference,
+            verification,
+        },
+        timing: (train_s, run.open_s),
+        model,
+        closed_loop: Some(run),
+    })
 }
 
 /// `eval DIR`: every `*.json` scenario in `dir`, in name order, through
