@@ -29,7 +29,7 @@ use nalgebra::{DMatrix, DVector, Isometry3, Point3, Vector3};
 use parry3d_f64::shape::SharedShape;
 
 use crate::collision::primitive_shape;
-use crate::ik::{limit_gradient, task_error};
+use crate::ik::{cap_error, damped_normal, limit_gradient, limit_weights, task_error};
 use crate::{Chain, IkOptions, IkSolution, IkTarget, JointKind, KinematicsError};
 
 /// An obstacle for the arm: a convex shape placed in the base frame.
@@ -297,27 +297,15 @@ impl Chain {
                     z[i] += opts.rest_gain * avoid.rest_weight * (rest[i] - q[i]);
                 }
             }
-            let en = e.norm();
-            if en > 0.1 {
-                e *= 0.1 / en;
-            }
-            let mut winv = vec![1.0_f64; n];
-            for i in 0..n {
-                let g = limit_gradient(q[i], limits[i].lower, limits[i].upper);
-                if g.abs() > prev_grad[i].abs() {
-                    winv[i] = 1.0 / (1.0 + g.abs());
-                }
-                prev_grad[i] = g;
-            }
+            cap_error(&mut e);
+            let winv = limit_weights(q, &limits, &mut prev_grad);
             let mut jw = j.clone();
             for i in 0..n {
                 jw.column_mut(i).scale_mut(winv[i]);
             }
-            let mut a = &jw * j.transpose();
-            for r in 0..a.nrows() {
-                a[(r, r)] += opts.damping * opts.damping;
-            }
-            let Some(chol) = a.cholesky() else { break };
+            let Some(chol) = damped_normal(&jw, &j, opts.damping) else {
+                break;
+            };
             for i in 0..n {
                 z[i] *= winv[i];
             }

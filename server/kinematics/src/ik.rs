@@ -181,6 +181,49 @@ pub(crate) fn limit_gradient(q: f64, l: f64, u: f64) -> f64 {
     (u - l).powi(2) * (2.0 * q - u - l) / (4.0 * du * du * dl * dl)
 }
 
+/// Caps the Cartesian error fed to the linearisation at 0.1 (metres, or
+/// weighted radians), which keeps each step local.
+pub(crate) fn cap_error(e: &mut DVector<f64>) {
+    let en = e.norm();
+    if en > 0.1 {
+        *e *= 0.1 / en;
+    }
+}
+
+/// The inverse joint weights `W⁻¹` of one iteration (module docs): joint
+/// `i` gets `1 / (1 + |∂H/∂qᵢ|)` while it moves toward a limit (its
+/// criterion gradient grew since the previous iteration, kept in
+/// `prev_grad`), 1 otherwise.
+pub(crate) fn limit_weights(
+    q: &[f64],
+    limits: &[crate::JointLimits],
+    prev_grad: &mut [f64],
+) -> Vec<f64> {
+    let mut winv = vec![1.0_f64; q.len()];
+    for i in 0..q.len() {
+        let g = limit_gradient(q[i], limits[i].lower, limits[i].upper);
+        if g.abs() > prev_grad[i].abs() {
+            winv[i] = 1.0 / (1.0 + g.abs());
+        }
+        prev_grad[i] = g;
+    }
+    winv
+}
+
+/// Cholesky factor of the damped normal matrix `J W⁻¹ Jᵀ + λ² I`, with
+/// `jw = J W⁻¹` (None when it is not positive definite).
+pub(crate) fn damped_normal(
+    jw: &DMatrix<f64>,
+    j: &DMatrix<f64>,
+    damping: f64,
+) -> Option<nalgebra::Cholesky<f64, nalgebra::Dyn>> {
+    let mut a = jw * j.transpose();
+    for r in 0..a.nrows() {
+        a[(r, r)] += damping * damping;
+    }
+    a.cholesky()
+}
+
 impl Chain {
     /// Solves IK for one target from `seed` (Eq. of the module docs).
     /// `seed` outside the limits is first moved inside.
@@ -237,21 +280,8 @@ impl Chain {
             if it == opts.max_iterations {
                 break;
             }
-            // Keep steps local: cap the Cartesian error fed to the linearisation.
-            let en = e.norm();
-            if en > 0.1 {
-                e *= 0.1 / en;
-            }
-            // Limit-avoidance weights (Chan & Dubey).
-            let mut winv = vec![1.0_f64; n];
-            for i in 0..n {
-                let g = limit_gradient(q[i], limits[i].lower, limits[i].upper);
-                if g.abs() > prev_grad[i].abs() {
-                    winv[i] = 1.0 / (1.0 + g.abs());
-                }
-                prev_grad[i] = g;
-            }
-            let rows = e.len();
+            cap_error(&mut e);
+            let winv = limit_weights(&q, &limits, &mut prev_grad);
             let mut active = vec![true; n];
             let mut dq = DVector::<f64>::zeros(n);
             for _pass in 0..=n {
@@ -268,11 +298,9 @@ impl Chain {
                     jw.column_mut(i).scale_mut(s);
                 }
                 // A = J W⁻¹ Jᵀ + λ² I (W⁻¹ folded into jw = J W⁻¹, masked).
-                let mut a = &jw * j.transpose();
-                for r in 0..rows {
-                    a[(r, r)] += opts.damping * opts.damping;
-                }
-                let Some(chol) = a.cholesky() else { break };
+                let Some(chol) = damped_normal(&jw, &j, opts.damping) else {
+                    break;
+                };
                 let y = chol.solve(&e_rem);
                 let step = jw.transpose() * y;
                 // Null-space pull toward the rest posture, projected through

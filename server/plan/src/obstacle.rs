@@ -78,16 +78,9 @@ impl Obstacle {
             }
             Ok(())
         };
+        // a coordinate vector: `finite`, and within ±MAX_COORDINATE
         let vec = |field: &str, v: &[f64]| -> Result<(), PlanError> {
-            if v.len() != dim {
-                return Err(err(
-                    field,
-                    format!("expected {dim} numbers, got {}", v.len()),
-                ));
-            }
-            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-                return Err(err(field, format!("element {i} is not a finite number")));
-            }
+            finite(field, v)?;
             if let Some(i) = v.iter().position(|x| x.abs() > MAX_COORDINATE) {
                 return Err(err(
                     field,

@@ -437,7 +437,6 @@ pub fn obstacle_from_pb(index: usize, o: pb::Obstacle) -> Result<Obstacle, Engin
 
 /// Reproduce request from the wire, with the documented defaults.
 pub fn reproduce_from_pb(r: pb::ReproduceRequest) -> Result<engine::ReproduceRequest, EngineError> {
-    let d = ReproduceParams::default();
     let method = match pb::PlanningMethod::try_from(r.method) {
         Ok(pb::PlanningMethod::Unspecified | pb::PlanningMethod::Adaptive) => Method::Adaptive,
         Ok(pb::PlanningMethod::PaperEq27) => Method::PaperEq27,
@@ -445,42 +444,24 @@ pub fn reproduce_from_pb(r: pb::ReproduceRequest) -> Result<engine::ReproduceReq
         Ok(pb::PlanningMethod::None) => Method::None,
         Err(_) => return Err(invalid(format!("unknown planning method {}", r.method))),
     };
-    if r.steps < 0 {
-        return Err(invalid(format!(
-            "steps must be 2..=10000 (0 = 200), got {}",
-            r.steps
-        )));
-    }
     let heights: Vec<Option<f64>> = r.obstacles.iter().map(|o| o.height).collect();
-    let obstacles = r
-        .obstacles
-        .into_iter()
-        .enumerate()
-        .map(|(i, o)| obstacle_from_pb(i, o))
-        .collect::<Result<Vec<_>, _>>()?;
+    let params = plan_params(
+        "",
+        PlanFields {
+            start: r.start,
+            goal: r.goal,
+            obstacles: r.obstacles,
+            tool_radius: r.tool_radius,
+            margin: r.margin,
+            steps: r.steps,
+            confidence: r.confidence,
+        },
+        method,
+    )?;
     Ok(engine::ReproduceRequest {
         name: r.name,
         revision: r.revision,
-        params: ReproduceParams {
-            start: (!r.start.is_empty()).then_some(r.start),
-            goal: (!r.goal.is_empty()).then_some(r.goal),
-            obstacles,
-            // Explicit presence: an unset field takes the default, a set 0
-            // is a point tool / no margin.
-            tool_radius: r.tool_radius.unwrap_or(d.tool_radius),
-            margin: r.margin.unwrap_or(d.margin),
-            steps: if r.steps == 0 {
-                d.steps
-            } else {
-                r.steps as usize
-            },
-            method,
-            confidence: if r.confidence == 0.0 {
-                d.confidence
-            } else {
-                r.confidence
-            },
-        },
+        params,
         whole_arm: r.whole_arm,
         heights: if heights.iter().any(Option::is_some) {
             heights
@@ -602,44 +583,78 @@ fn positive_opt(name: &str, v: Option<f64>) -> Result<Option<f64>, EngineError> 
     }
 }
 
-/// The opening of a Track stream from the wire, with the documented defaults.
-pub fn track_open_from_pb(o: pb::TrackOpen) -> Result<engine::TrackOpen, EngineError> {
+/// The planning fields that Reproduce and the opening of Track share.
+struct PlanFields {
+    start: Vec<f64>,
+    goal: Vec<f64>,
+    obstacles: Vec<pb::Obstacle>,
+    tool_radius: Option<f64>,
+    margin: Option<f64>,
+    steps: i32,
+    confidence: f64,
+}
+
+/// Planning parameters from the wire with the documented defaults: empty
+/// start or goal = the demonstrations' mean, unset tool radius or margin =
+/// the default (a set 0 is a point tool / no margin), steps 0 = 200,
+/// confidence 0 = 2. `field` prefixes the field names in messages (`open.`
+/// for a Track opening).
+fn plan_params(field: &str, f: PlanFields, method: Method) -> Result<ReproduceParams, EngineError> {
     let d = ReproduceParams::default();
-    if o.steps < 0 {
+    if f.steps < 0 {
         return Err(invalid(format!(
-            "open.steps must be 2..=10000 (0 = 200), got {}",
-            o.steps
+            "{field}steps must be 2..=10000 (0 = 200), got {}",
+            f.steps
         )));
     }
-    let obstacles = o
+    let obstacles = f
         .obstacles
         .into_iter()
         .enumerate()
         .map(|(i, o)| obstacle_from_pb(i, o))
         .collect::<Result<Vec<_>, _>>()?;
+    Ok(ReproduceParams {
+        start: (!f.start.is_empty()).then_some(f.start),
+        goal: (!f.goal.is_empty()).then_some(f.goal),
+        obstacles,
+        tool_radius: f.tool_radius.unwrap_or(d.tool_radius),
+        margin: f.margin.unwrap_or(d.margin),
+        steps: if f.steps == 0 {
+            d.steps
+        } else {
+            f.steps as usize
+        },
+        method,
+        confidence: if f.confidence == 0.0 {
+            d.confidence
+        } else {
+            f.confidence
+        },
+    })
+}
+
+/// The opening of a Track stream from the wire, with the documented defaults.
+pub fn track_open_from_pb(o: pb::TrackOpen) -> Result<engine::TrackOpen, EngineError> {
+    let params = plan_params(
+        "open.",
+        PlanFields {
+            start: o.start,
+            goal: o.goal,
+            obstacles: o.obstacles,
+            tool_radius: o.tool_radius,
+            margin: o.margin,
+            steps: o.steps,
+            confidence: o.confidence,
+        },
+        Method::Adaptive,
+    )?;
+    let velocities = velocities_from_pb("open", o.velocities)?;
     Ok(engine::TrackOpen {
         name: o.name,
         revision: o.revision,
         setup: track::TrackSetup {
-            params: ReproduceParams {
-                start: (!o.start.is_empty()).then_some(o.start),
-                goal: (!o.goal.is_empty()).then_some(o.goal),
-                obstacles,
-                tool_radius: o.tool_radius.unwrap_or(d.tool_radius),
-                margin: o.margin.unwrap_or(d.margin),
-                steps: if o.steps == 0 {
-                    d.steps
-                } else {
-                    o.steps as usize
-                },
-                method: Method::Adaptive,
-                confidence: if o.confidence == 0.0 {
-                    d.confidence
-                } else {
-                    o.confidence
-                },
-            },
-            velocities: velocities_from_pb("open", o.velocities)?,
+            params,
+            velocities,
             max_speed: positive_opt("max_speed", o.max_speed)?,
             max_acceleration: positive_opt("max_acceleration", o.max_acceleration)?,
             control_period: positive_opt("control_period", o.control_period)?,
