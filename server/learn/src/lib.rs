@@ -13,6 +13,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod align;
+pub mod consistency;
 pub mod demo;
 pub mod error;
 mod fused;
@@ -23,6 +24,7 @@ pub mod select;
 pub mod skill;
 
 pub use align::{AlignConfig, AlignedData, align};
+pub use consistency::{DemonstrationAssessment, assess};
 pub use demo::{Demonstration, benchmark_rows, validate_set};
 pub use error::LearnError;
 pub use gmm::{Component, FitReport, Gmm, GmmParams};

@@ -139,6 +139,18 @@ pub struct TrainingReport {
     pub samples: usize,
     /// Effective sample size used by the criteria.
     pub effective_samples: f64,
+    /// Ids of the demonstrations left out of the fit as outliers
+    /// ([`crate::consistency`]); empty when none were.
+    #[serde(default)]
+    pub excluded_demonstration_ids: Vec<String>,
+    /// Whether EM continued from an earlier model ([`retrain_from`]) instead
+    /// of starting from k-means++.
+    #[serde(default)]
+    pub warm_started: bool,
+    /// The revision whose model a warm start continued from (set by the
+    /// service that stores the model; None when not warm-started).
+    #[serde(default)]
+    pub warm_start_revision: Option<u64>,
 }
 
 /// A trained skill model: a GMM over (phase, position) plus what is needed to
@@ -258,6 +270,9 @@ pub fn train(
             demonstration_ids: demos.iter().map(|d| d.id().to_string()).collect(),
             samples: rep.samples,
             effective_samples: n_eff,
+            excluded_demonstration_ids: vec![],
+            warm_started: false,
+            warm_start_revision: None,
         },
     })
 }
@@ -331,6 +346,9 @@ pub fn retrain_from(
             demonstration_ids: demos.iter().map(|d| d.id().to_string()).collect(),
             samples: rep.samples,
             effective_samples: n_eff,
+            excluded_demonstration_ids: vec![],
+            warm_started: true,
+            warm_start_revision: None,
         },
     })
 }
@@ -416,6 +434,7 @@ mod tests {
         let cold = train(&all, &cfg, &mut |_| {}).unwrap();
         assert_eq!(warm.gmm.n_components(), 4);
         assert_eq!(warm.report.demonstration_ids.len(), 3);
+        assert!(warm.report.warm_started && !cold.report.warm_started);
         // As good a fit (mean log-likelihood within 1 %), no more iterations.
         assert!(
             warm.report.mean_log_likelihood

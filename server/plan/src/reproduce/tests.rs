@@ -57,6 +57,9 @@ pub(crate) fn line_model(k: usize, dim: usize) -> TrainedModel {
             demonstration_ids: vec![],
             samples: 0,
             effective_samples: 0.0,
+            excluded_demonstration_ids: vec![],
+            warm_started: false,
+            warm_start_revision: None,
         },
     }
 }
