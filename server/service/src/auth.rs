@@ -17,8 +17,8 @@
 //!
 //! | scope | RPCs |
 //! |-------|------|
-//! | read  | GetSkill, ListSkills, Reproduce, Track, ListSkillRevisions |
-//! | write | CreateSkill, UploadDemonstrations, TrainSkill, RollbackSkill |
+//! | read  | GetSkill, ListSkills, Reproduce, Track, ListSkillRevisions, ListDemonstrations |
+//! | write | CreateSkill, UploadDemonstrations, TrainSkill, RollbackSkill, DeleteDemonstrations |
 //! | admin | DeleteSkill (destroys every revision), SetSkillAlias (moves what robots following `@production` run) and any method not listed |
 //!
 //! `grpc.health.v1.Health` and server reflection stay open. A request without
@@ -36,7 +36,7 @@ use sha2::{Digest, Sha256};
 pub enum Scope {
     /// Read skills and reproduce.
     Read,
-    /// Create, upload, train, roll back.
+    /// Create, upload, remove demonstrations, train, roll back.
     Write,
     /// Delete skills, move aliases; everything.
     Admin,
@@ -73,8 +73,14 @@ pub fn required_scope(path: &str) -> Option<Scope> {
     }
     let method = path.strip_prefix("/lfd.v1.SkillService/").unwrap_or("");
     Some(match method {
-        "GetSkill" | "ListSkills" | "Reproduce" | "Track" | "ListSkillRevisions" => Scope::Read,
-        "CreateSkill" | "UploadDemonstrations" | "TrainSkill" | "RollbackSkill" => Scope::Write,
+        "GetSkill" | "ListSkills" | "Reproduce" | "Track" | "ListSkillRevisions"
+        | "ListDemonstrations" => Scope::Read,
+        // Removing demonstrations makes a new revision; the old ones keep them.
+        "CreateSkill"
+        | "UploadDemonstrations"
+        | "TrainSkill"
+        | "RollbackSkill"
+        | "DeleteDemonstrations" => Scope::Write,
         // DeleteSkill, SetSkillAlias, and anything unknown: fail closed.
         _ => Scope::Admin,
     })
@@ -420,7 +426,9 @@ mod tests {
         ("Reproduce", Scope::Read),
         ("Track", Scope::Read),
         ("ListSkillRevisions", Scope::Read),
+        ("ListDemonstrations", Scope::Read),
         ("CreateSkill", Scope::Write),
+        ("DeleteDemonstrations", Scope::Write),
         ("UploadDemonstrations", Scope::Write),
         ("TrainSkill", Scope::Write),
         ("RollbackSkill", Scope::Write),

@@ -154,6 +154,9 @@ fn report_to_pb(m: &TrainedModel, train_seconds: f64) -> pb::TrainingReport {
         samples: r.samples as i32,
         effective_samples: r.effective_samples,
         train_seconds,
+        excluded_demonstration_ids: r.excluded_demonstration_ids.clone(),
+        warm_started: r.warm_started,
+        warm_start_revision: r.warm_start_revision.unwrap_or(0),
     }
 }
 
@@ -284,6 +287,65 @@ pub fn train_config_from_pb(c: Option<pb::TrainingConfig>) -> Result<TrainConfig
         restarts: or(nonneg("restarts", c.restarts)?, d.restarts),
         seed: c.seed,
     })
+}
+
+/// The options of a training run beyond the learner's (`exclude_outliers`,
+/// `warm_start`). A warm start keeps the model's K and runs EM once, so it
+/// refuses `fixed_components`, `selection` and `restarts` above 1.
+pub fn train_options_from_pb(
+    c: Option<&pb::TrainingConfig>,
+) -> Result<engine::TrainOptions, EngineError> {
+    let Some(c) = c else {
+        return Ok(engine::TrainOptions::default());
+    };
+    if c.warm_start {
+        if c.components.is_some() {
+            return Err(invalid(
+                "warm_start continues from the skill's model with its number of components; leave fixed_components and selection unset",
+            ));
+        }
+        if c.restarts > 1 {
+            return Err(invalid(format!(
+                "warm_start runs EM once from the skill's model; restarts must be 0 or 1, got {}",
+                c.restarts
+            )));
+        }
+    }
+    Ok(engine::TrainOptions {
+        exclude_outliers: c.exclude_outliers,
+        warm_start: c.warm_start,
+    })
+}
+
+/// A demonstration listing to the wire.
+pub fn listing_to_pb(l: &engine::DemonstrationListing) -> pb::ListDemonstrationsResponse {
+    pb::ListDemonstrationsResponse {
+        name: skill_name(&l.id),
+        revision: l.revision,
+        etag: l.etag.clone(),
+        demonstrations: l
+            .demonstrations
+            .iter()
+            .map(|d| {
+                let a = &d.assessment;
+                pb::DemonstrationStatistics {
+                    id: a.id.clone(),
+                    samples: a.samples as i32,
+                    duration_s: a.duration,
+                    path_length: a.path_length,
+                    dtw_distance: a.dtw_distance,
+                    outlier: a.outlier,
+                    outlier_score: a.score,
+                    space: if d.joint_space {
+                        pb::SampleSpace::Joint
+                    } else {
+                        pb::SampleSpace::Task
+                    } as i32,
+                }
+            })
+            .collect(),
+        outlier_threshold: lfd_learn::consistency::OUTLIER_SCORE,
+    }
 }
 
 /// Turns training progress into wire messages with an overall fraction.
@@ -763,6 +825,46 @@ pub fn track_reply_to_pb(r: &engine::TrackReply) -> pb::TrackResponse {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn train_options_and_their_conflicts() {
+        assert_eq!(
+            train_options_from_pb(None).unwrap(),
+            engine::TrainOptions::default()
+        );
+        let o = train_options_from_pb(Some(&pb::TrainingConfig {
+            warm_start: true,
+            exclude_outliers: true,
+            restarts: 1,
+            ..Default::default()
+        }))
+        .unwrap();
+        assert!(o.warm_start && o.exclude_outliers);
+        let e = train_options_from_pb(Some(&pb::TrainingConfig {
+            warm_start: true,
+            components: Some(pb::training_config::Components::FixedComponents(3)),
+            ..Default::default()
+        }))
+        .unwrap_err();
+        assert!(e.to_string().contains("fixed_components"), "{e}");
+        let e = train_options_from_pb(Some(&pb::TrainingConfig {
+            warm_start: true,
+            restarts: 4,
+            ..Default::default()
+        }))
+        .unwrap_err();
+        assert!(e.to_string().contains("restarts"), "{e}");
+        // Without warm_start, K and restarts are free.
+        assert!(
+            train_options_from_pb(Some(&pb::TrainingConfig {
+                exclude_outliers: true,
+                restarts: 4,
+                components: Some(pb::training_config::Components::FixedComponents(3)),
+                ..Default::default()
+            }))
+            .is_ok()
+        );
+    }
 
     #[test]
     fn timestamps_split_ms() {

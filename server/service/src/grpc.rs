@@ -237,6 +237,7 @@ impl SkillService for SkillServiceImpl {
     ) -> Result<Response<Self::TrainSkillStream>, Status> {
         let cancel = CancelToken::with_timeout(grpc_timeout(request.metadata()));
         let r = request.into_inner();
+        let options = convert::train_options_from_pb(r.config.as_ref()).map_err(status_of)?;
         let config = convert::train_config_from_pb(r.config).map_err(status_of)?;
         let (tx, mut rx) = mpsc::channel::<Result<pb::TrainSkillResponse, Status>>(64);
         // The client going away drops `rx`: cancel the training. The watcher
@@ -265,7 +266,7 @@ impl SkillService for SkillServiceImpl {
                     let _ = ptx.try_send(Ok(msg));
                 };
                 let out = engine
-                    .train_skill(&r.name, opt(&r.etag), config, progress, cancel)
+                    .train_skill_with(&r.name, opt(&r.etag), config, options, progress, cancel)
                     .await;
                 let last = out.map(|o| pb::TrainSkillResponse {
                     event: Some(pb::train_skill_response::Event::Skill(
@@ -349,6 +350,35 @@ impl SkillService for SkillServiceImpl {
                 r.map(|x| convert::track_reply_to_pb(&x)).map_err(status_of)
             });
         Ok(Response::new(Box::pin(answers)))
+    }
+
+    async fn list_demonstrations(
+        &self,
+        request: Request<pb::ListDemonstrationsRequest>,
+    ) -> Result<Response<pb::ListDemonstrationsResponse>, Status> {
+        let r = request.into_inner();
+        let l = self
+            .engine
+            .list_demonstrations(&r.name, r.revision)
+            .await
+            .map_err(status_of)?;
+        Ok(Response::new(convert::listing_to_pb(&l)))
+    }
+
+    async fn delete_demonstrations(
+        &self,
+        request: Request<pb::DeleteDemonstrationsRequest>,
+    ) -> Result<Response<pb::DeleteDemonstrationsResponse>, Status> {
+        let r = request.into_inner();
+        let out = self
+            .engine
+            .delete_demonstrations(&r.name, &r.ids, opt(&r.etag))
+            .await
+            .map_err(status_of)?;
+        Ok(Response::new(pb::DeleteDemonstrationsResponse {
+            skill: Some(convert::skill_to_pb(&out.record, true)),
+            deleted_ids: out.deleted,
+        }))
     }
 
     async fn list_skill_revisions(

@@ -12,6 +12,7 @@
 //!
 //! Files: [`types`] (requests and answers), [`cancel`] (cancellation),
 //! `skills` (create, read, list, delete, rollback, aliases), `upload`,
+//! `demos` (listing with outlier flags, removal by id),
 //! `train`, `reproduce` (with the model cache), `track` (re-planning over a
 //! stream of scene updates, coalesced), `validate` (checks of request
 //! parameters) and `observe` (the spans of a training's phases).
@@ -25,6 +26,7 @@ use crate::EngineError;
 use crate::names::SkillName;
 
 mod cancel;
+mod demos;
 mod observe;
 mod reproduce;
 mod skills;
@@ -35,6 +37,7 @@ mod upload;
 mod validate;
 
 pub use cancel::CancelToken;
+pub use demos::{DeleteOutcome, DemonstrationInfo, DemonstrationListing};
 pub use track::{TrackOpen, TrackReply};
 pub use types::*;
 pub use upload::Upload;

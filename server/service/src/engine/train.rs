@@ -4,12 +4,13 @@ use std::panic::AssertUnwindSafe;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use lfd_learn::{Demonstration, TrainConfig, TrainEvent};
+use lfd_learn::{Demonstration, TrainConfig, TrainEvent, TrainedModel};
+use lfd_store::SkillRecord;
 
 use super::cancel::{CancelUnwind, panic_message};
 use super::observe::TrainSpans;
 use super::validate::validate_train_config;
-use super::{CancelToken, Engine, TrainOutcome, TrainProgress, stale};
+use super::{CancelToken, Engine, TrainOptions, TrainOutcome, TrainProgress, stale};
 use crate::EngineError;
 use crate::metrics::GaugeGuard;
 use crate::names;
@@ -23,6 +24,29 @@ impl Engine {
         name: &str,
         etag: Option<&str>,
         config: TrainConfig,
+        progress: impl FnMut(TrainProgress) + Send + 'static,
+        cancel: CancelToken,
+    ) -> Result<TrainOutcome, EngineError> {
+        self.train_skill_with(
+            name,
+            etag,
+            config,
+            TrainOptions::default(),
+            progress,
+            cancel,
+        )
+        .await
+    }
+
+    /// [`Engine::train_skill`] with [`TrainOptions`]: leave the outliers out
+    /// (`exclude_outliers`), or continue EM from the newest model the skill
+    /// has (`warm_start`; `FAILED_PRECONDITION` when it has none).
+    pub async fn train_skill_with(
+        &self,
+        name: &str,
+        etag: Option<&str>,
+        config: TrainConfig,
+        options: TrainOptions,
         progress: impl FnMut(TrainProgress) + Send + 'static,
         cancel: CancelToken,
     ) -> Result<TrainOutcome, EngineError> {
@@ -41,6 +65,11 @@ impl Engine {
             )));
         }
         validate_train_config(&config, &record)?;
+        let warm = if options.warm_start {
+            Some(self.newest_model(&record).await?)
+        } else {
+            None
+        };
         let metrics = self.inner.metrics.clone();
         // Wait for a training slot, watching the cancellation.
         let queued = GaugeGuard::raise(metrics.as_ref().map(|m| &m.trainings_queued));
@@ -61,6 +90,7 @@ impl Engine {
             .iter()
             .map(|d| d.demo.clone())
             .collect();
+        let exclude = options.exclude_outliers;
         let token = cancel.clone();
         let progress = Arc::new(Mutex::new(progress));
         let progress2 = progress.clone();
@@ -80,7 +110,21 @@ impl Engine {
                         (p)(TrainProgress::Learn(ev));
                     }
                 };
-                lfd_learn::train(&demos, &cfg, &mut cb)
+                let (kept, excluded) = if exclude {
+                    split_outliers(demos, &cfg)?
+                } else {
+                    (demos, vec![])
+                };
+                let mut model = match &warm {
+                    Some((previous, revision)) => {
+                        let mut m = lfd_learn::skill::retrain_from(previous, &kept, &cfg, &mut cb)?;
+                        m.report.warm_start_revision = Some(*revision);
+                        m
+                    }
+                    None => lfd_learn::train(&kept, &cfg, &mut cb)?,
+                };
+                model.report.excluded_demonstration_ids = excluded;
+                Ok::<_, EngineError>(model)
             }));
             (r, spans.em_iterations)
         })
@@ -134,5 +178,63 @@ impl Engine {
             m.training(out.as_ref().map(|o| (o.train_seconds, em_iterations)));
         }
         out
+    }
+}
+
+/// Splits `demos` into the ones to train on and the ids of the outliers
+/// (under the training's own alignment options). With fewer than three
+/// demonstrations nothing is an outlier.
+fn split_outliers(
+    demos: Vec<Demonstration>,
+    cfg: &TrainConfig,
+) -> Result<(Vec<Demonstration>, Vec<String>), EngineError> {
+    let figures = super::demos::assess(&demos, &cfg.align)?;
+    let mut kept = Vec::with_capacity(demos.len());
+    let mut excluded = vec![];
+    for (d, f) in demos.into_iter().zip(figures) {
+        if f.outlier {
+            excluded.push(f.id);
+        } else {
+            kept.push(d);
+        }
+    }
+    Ok((kept, excluded))
+}
+
+/// Revisions read per page while looking for the newest model.
+const MODEL_SEARCH_PAGE: usize = 16;
+
+impl Engine {
+    /// The newest model of the skill of `record` (the latest revision), with
+    /// the revision that holds it: `record`'s own, else the newest earlier
+    /// revision that has one (uploads and deletions leave the new revision
+    /// untrained). `FAILED_PRECONDITION` when no revision has a model.
+    async fn newest_model(&self, record: &SkillRecord) -> Result<(TrainedModel, u64), EngineError> {
+        if let Some(m) = &record.model {
+            return Ok((m.clone(), record.revision));
+        }
+        let mut token: Option<String> = None;
+        loop {
+            let page = self
+                .store_ref()
+                .revisions(&record.id, MODEL_SEARCH_PAGE, token.as_deref())
+                .await?;
+            for r in page.items {
+                if r.create_time_ms == record.create_time_ms
+                    && r.dimension == record.dimension
+                    && let Some(m) = r.model
+                {
+                    return Ok((m, r.revision));
+                }
+            }
+            match page.next_page_token {
+                Some(t) => token = Some(t),
+                None => break,
+            }
+        }
+        Err(EngineError::FailedPrecondition(format!(
+            "skill {} has no model to warm-start from (no revision was ever trained); train it once without warm_start",
+            record.id
+        )))
     }
 }

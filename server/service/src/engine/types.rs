@@ -102,6 +102,17 @@ pub enum TrainProgress {
     Storing,
 }
 
+/// What a training run does beyond the learner's own options.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct TrainOptions {
+    /// Train on the demonstrations that are not outliers
+    /// (`lfd_learn::consistency`); the report names the ones left out.
+    pub exclude_outliers: bool,
+    /// Continue EM from the newest model the skill has (same K) on the
+    /// current demonstrations.
+    pub warm_start: bool,
+}
+
 /// Result of a training run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrainOutcome {
