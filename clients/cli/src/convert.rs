@@ -186,7 +186,54 @@ pub fn report_json(r: &pb::TrainingReport) -> Value {
         "samples": r.samples,
         "effective_samples": num(r.effective_samples),
         "train_seconds": num(r.train_seconds),
+        "excluded_demonstration_ids": r.excluded_demonstration_ids,
+        "warm_started": r.warm_started,
+        "warm_start_revision": (r.warm_start_revision > 0).then_some(r.warm_start_revision),
     })
+}
+
+/// A demonstration listing → a JSON array, one object per demonstration:
+/// id, samples, duration (s), path_length (m), dtw_distance (m, to the
+/// time-aligned mean), outlier, outlier_score, space.
+pub fn demonstrations_json(r: &pb::ListDemonstrationsResponse) -> Value {
+    Value::Array(
+        r.demonstrations
+            .iter()
+            .map(|d| {
+                json!({
+                    "id": d.id,
+                    "samples": d.samples,
+                    "duration": num(d.duration_s),
+                    "path_length": num(d.path_length),
+                    "dtw_distance": num(d.dtw_distance),
+                    "outlier": d.outlier,
+                    "outlier_score": num(d.outlier_score),
+                    "space": if d.space == pb::SampleSpace::Joint as i32 { "joint" } else { "task" },
+                })
+            })
+            .collect(),
+    )
+}
+
+/// A demonstration listing as a table (lengths in millimetres).
+pub fn demonstrations_table(r: &pb::ListDemonstrationsResponse) -> String {
+    let mut s = format!(
+        "{:<24} {:>8} {:>10} {:>12} {:>13} {:>7} {:>8}\n",
+        "ID", "SAMPLES", "DURATION", "PATH", "DTW TO MEAN", "SCORE", "OUTLIER"
+    );
+    for d in &r.demonstrations {
+        s.push_str(&format!(
+            "{:<24} {:>8} {:>8.3} s {:>9.1} mm {:>10.2} mm {:>7.2} {:>8}\n",
+            d.id,
+            d.samples,
+            d.duration_s,
+            d.path_length * 1e3,
+            d.dtw_distance * 1e3,
+            d.outlier_score,
+            if d.outlier { "yes" } else { "no" },
+        ));
+    }
+    s
 }
 
 /// Skill → JSON (all fields of the proto message, snake_case).

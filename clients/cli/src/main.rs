@@ -56,7 +56,7 @@ enum Cmd {
     /// Create, list, read and delete skills.
     #[command(subcommand)]
     Skill(SkillCmd),
-    /// Upload demonstrations.
+    /// Upload, list and remove demonstrations.
     #[command(subcommand)]
     Demo(DemoCmd),
     /// Train a skill on its demonstrations (progress shown).
@@ -148,6 +148,20 @@ enum DemoCmd {
         #[arg(required = true)]
         files: Vec<PathBuf>,
     },
+    /// List the demonstrations: samples, duration, path length, DTW distance
+    /// to the time-aligned mean and the outlier flag (--json: an array).
+    List {
+        /// Skill id (or `skill@alias`).
+        name: String,
+    },
+    /// Remove demonstrations by id (a new revision; the skill must be trained again).
+    Rm {
+        /// Skill id.
+        name: String,
+        /// Ids of the demonstrations to remove.
+        #[arg(required = true, value_name = "ID")]
+        ids: Vec<String>,
+    },
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug)]
@@ -172,6 +186,12 @@ struct TrainArgs {
     /// Seed of every random choice.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Continue EM from the skill's newest model (its K) on the current demonstrations.
+    #[arg(long, conflicts_with_all = ["components", "criterion", "max_components"])]
+    warm_start: bool,
+    /// Train on the demonstrations that are not outliers (as `lfd demo list` flags them).
+    #[arg(long)]
+    exclude_outliers: bool,
 }
 
 /// Avoidance method.
@@ -492,6 +512,41 @@ async fn run(cli: Cli) -> Result<Exit> {
                 }));
             }
         }
+        Cmd::Demo(DemoCmd::List { name }) => {
+            let mut client = rpc::connect(&url()).await?;
+            let r = rpc::list_demonstrations(&mut client, &name).await?;
+            if cli.json {
+                print_json(&convert::demonstrations_json(&r));
+            } else {
+                print!("{}", convert::demonstrations_table(&r));
+                let n = r.demonstrations.iter().filter(|d| d.outlier).count();
+                println!(
+                    "{} revision {}: {} demonstration(s), {n} outlier(s) (score > {})",
+                    r.name,
+                    r.revision,
+                    r.demonstrations.len(),
+                    r.outlier_threshold
+                );
+            }
+        }
+        Cmd::Demo(DemoCmd::Rm { name, ids }) => {
+            let mut client = rpc::connect(&url()).await?;
+            let r = rpc::delete_demonstrations(&mut client, &name, &ids).await?;
+            let s = r.skill.as_ref().ok_or_else(|| {
+                anyhow::Error::from(exit::ServerFault("server returned no skill".into()))
+            })?;
+            if cli.json {
+                print_json(&json!({"skill": skill_json(s), "deleted_ids": r.deleted_ids}));
+            } else {
+                println!(
+                    "removed {} from {} (revision {}, {} demonstration(s) left; train it again)",
+                    r.deleted_ids.join(", "),
+                    s.name,
+                    s.revision,
+                    s.demonstrations.len()
+                );
+            }
+        }
         Cmd::Train(a) => {
             let k = match (a.components, a.criterion, a.max_components) {
                 (Some(k), _, _) => rpc::KChoice::Fixed(k),
@@ -505,7 +560,11 @@ async fn run(cli: Cli) -> Result<Exit> {
                 },
             };
             let mut client = rpc::connect(&url()).await?;
-            let s = rpc::train(&mut client, &ui, &a.name, &k, a.seed).await?;
+            let flags = rpc::TrainFlags {
+                warm_start: a.warm_start,
+                exclude_outliers: a.exclude_outliers,
+            };
+            let s = rpc::train_with(&mut client, &ui, &a.name, &k, a.seed, flags).await?;
             if cli.json {
                 print_json(&skill_json(&s));
             } else {

@@ -206,6 +206,43 @@ pub async fn upload(
     Ok(r)
 }
 
+/// Lists the demonstrations of the latest revision with their outlier flags.
+pub async fn list_demonstrations(
+    c: &mut Client,
+    name: &str,
+) -> Result<pb::ListDemonstrationsResponse> {
+    Ok(c.list_demonstrations(pb::ListDemonstrationsRequest {
+        name: resource_name(name),
+        revision: 0,
+    })
+    .await?
+    .into_inner())
+}
+
+/// Removes demonstrations by id (one new revision, untrained).
+pub async fn delete_demonstrations(
+    c: &mut Client,
+    name: &str,
+    ids: &[String],
+) -> Result<pb::DeleteDemonstrationsResponse> {
+    Ok(c.delete_demonstrations(pb::DeleteDemonstrationsRequest {
+        name: resource_name(name),
+        ids: ids.to_vec(),
+        etag: String::new(),
+    })
+    .await?
+    .into_inner())
+}
+
+/// Training options beyond K and the seed.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct TrainFlags {
+    /// Continue EM from the skill's newest model.
+    pub warm_start: bool,
+    /// Leave the outlier demonstrations out.
+    pub exclude_outliers: bool,
+}
+
 /// How `train` chooses K.
 #[derive(Debug, Clone)]
 pub enum KChoice {
@@ -230,6 +267,18 @@ pub async fn train(
     k: &KChoice,
     seed: u64,
 ) -> Result<pb::Skill> {
+    train_with(c, ui, name, k, seed, TrainFlags::default()).await
+}
+
+/// [`train`] with [`TrainFlags`].
+pub async fn train_with(
+    c: &mut Client,
+    ui: &Ui,
+    name: &str,
+    k: &KChoice,
+    seed: u64,
+    flags: TrainFlags,
+) -> Result<pb::Skill> {
     let components = match k {
         KChoice::Fixed(k) => Some(pb::training_config::Components::FixedComponents(*k)),
         KChoice::Select { criterion, max } => Some(pb::training_config::Components::Selection(
@@ -248,6 +297,8 @@ pub async fn train(
             config: Some(pb::TrainingConfig {
                 components,
                 seed,
+                warm_start: flags.warm_start,
+                exclude_outliers: flags.exclude_outliers,
                 ..Default::default()
             }),
         })
@@ -308,6 +359,18 @@ pub fn report_table(r: &pb::TrainingReport) -> String {
         r.effective_samples,
         r.train_seconds,
     ));
+    if r.warm_started {
+        s.push_str(&format!(
+            "warm-started from the model of revision {}\n",
+            r.warm_start_revision
+        ));
+    }
+    if !r.excluded_demonstration_ids.is_empty() {
+        s.push_str(&format!(
+            "left out as outliers: {}\n",
+            r.excluded_demonstration_ids.join(", ")
+        ));
+    }
     if !r.scores.is_empty() {
         s.push_str(&format!(
             "{:>3} {:>14} {:>14} {:>14} {:>6} {:>9}\n",
