@@ -173,6 +173,21 @@ class Client:
             items.append((os.path.splitext(os.path.basename(p))[0], space, joints, samples))
         return self.stub.UploadDemonstrations(self._chunks(name, items, replace), timeout=self.timeout)
 
+    def list_demonstrations(self, name: str, revision: int = 0) -> "pb.ListDemonstrationsResponse":
+        """The demonstrations of a skill revision (0 = latest), each with its samples,
+        ``duration_s``, ``path_length`` and ``dtw_distance`` (metres, to the time-aligned
+        mean of the set), ``outlier`` flag and ``outlier_score`` (modified z-score; an
+        outlier scores above ``outlier_threshold``, 3.5, among at least 3 demonstrations)."""
+        req = pb.ListDemonstrationsRequest(name=_resource(name), revision=revision)
+        return self.stub.ListDemonstrations(req, timeout=self.timeout)
+
+    def delete_demonstrations(self, name: str, *ids: str, etag: str = "") -> "pb.DeleteDemonstrationsResponse":
+        """Removes demonstrations by id as one new revision (untrained; train again).
+        NOT_FOUND names an unknown id; a stale ``etag`` is ABORTED; removing every
+        demonstration is FAILED_PRECONDITION. Nothing changes on an error."""
+        req = pb.DeleteDemonstrationsRequest(name=_resource(name), ids=list(ids), etag=etag)
+        return self.stub.DeleteDemonstrations(req, timeout=self.timeout)
+
     @staticmethod
     def _chunks(name: str, items, replace: bool) -> Iterator["pb.UploadDemonstrationsRequest"]:
         first = True
@@ -192,10 +207,14 @@ class Client:
     # --- training ---------------------------------------------------------
     def train(self, name: str, components: Optional[int] = None, criterion: Optional[str] = None,
               max_components: int = 0, seed: int = 0,
-              on_progress: Optional[Callable[["pb.TrainingProgress"], None]] = None) -> "pb.Skill":
+              on_progress: Optional[Callable[["pb.TrainingProgress"], None]] = None,
+              warm_start: bool = False, exclude_outliers: bool = False) -> "pb.Skill":
         """Trains (fixed ``components``, or ``criterion`` 'bic'/'aic' over 1..``max_components``),
-        calling ``on_progress`` for each streamed progress event; returns the trained skill."""
-        cfg = pb.TrainingConfig(seed=seed)
+        calling ``on_progress`` for each streamed progress event; returns the trained skill.
+        ``warm_start`` continues EM from the skill's newest model (its K; give no
+        ``components``/``criterion``); ``exclude_outliers`` leaves out the demonstrations
+        ``list_demonstrations`` flags (named in ``training_report.excluded_demonstration_ids``)."""
+        cfg = pb.TrainingConfig(seed=seed, warm_start=warm_start, exclude_outliers=exclude_outliers)
         if components is not None:
             cfg.fixed_components = components
         elif criterion is not None or max_components:
