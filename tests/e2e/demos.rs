@@ -1,0 +1,486 @@
+//! Demonstration management over real gRPC and through the `lfd` CLI:
+//! `ListDemonstrations` (DTW distance to the mean, outlier flags),
+//! `DeleteDemonstrations` (a new untrained revision; bad input changes
+//! nothing), and training with `exclude_outliers` and `warm_start`.
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+use lfd_proto::v1 as pb;
+use serde_json::Value;
+use tonic::Code;
+
+use crate::common::{self, Client, InProc};
+
+/// The test scenario's three demonstrations plus a copy of the first shifted
+/// 5 cm in y (the last one, id `d3`).
+fn demos_with_a_shifted_copy() -> Vec<Vec<Vec<f64>>> {
+    let mut demos = common::scenario("sweep-0.json").demos;
+    let shifted = demos[0]
+        .iter()
+        .map(|r| vec![r[0], r[1], r[2] + 0.05])
+        .collect();
+    demos.push(shifted);
+    demos
+}
+
+async fn list(c: &mut Client, name: &str, revision: u64) -> pb::ListDemonstrationsResponse {
+    c.list_demonstrations(pb::ListDemonstrationsRequest {
+        name: name.into(),
+        revision,
+    })
+    .await
+    .expect("list demonstrations")
+    .into_inner()
+}
+
+async fn delete(
+    c: &mut Client,
+    name: &str,
+    ids: &[&str],
+    etag: &str,
+) -> Result<pb::DeleteDemonstrationsResponse, tonic::Status> {
+    c.delete_demonstrations(pb::DeleteDemonstrationsRequest {
+        name: name.into(),
+        ids: ids.iter().map(|s| s.to_string()).collect(),
+        etag: etag.into(),
+    })
+    .await
+    .map(|r| r.into_inner())
+}
+
+/// Trains with `config`; the final skill.
+async fn train(
+    c: &mut Client,
+    name: &str,
+    config: pb::TrainingConfig,
+) -> Result<pb::Skill, tonic::Status> {
+    let mut stream = c
+        .train_skill(pb::TrainSkillRequest {
+            name: name.into(),
+            etag: String::new(),
+            config: Some(config),
+        })
+        .await?
+        .into_inner();
+    while let Some(m) = stream.message().await? {
+        if let Some(pb::train_skill_response::Event::Skill(s)) = m.event {
+            return Ok(s);
+        }
+    }
+    Err(tonic::Status::internal(
+        "training stream ended without a skill",
+    ))
+}
+
+fn fixed(k: i32) -> pb::TrainingConfig {
+    pb::TrainingConfig {
+        components: Some(pb::training_config::Components::FixedComponents(k)),
+        ..Default::default()
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn list_flag_delete_and_retrain_over_grpc() {
+    let srv = InProc::start().await;
+    let mut c = srv.client().await;
+    let s = common::create(&mut c, "demos-grpc", 2).await;
+    let name = s.name.clone();
+    common::upload(&mut c, &name, &s.etag, &demos_with_a_shifted_copy())
+        .await
+        .expect("upload");
+
+    // The listing: the shifted copy, and only it, is an outlier.
+    let l = list(&mut c, &name, 0).await;
+    let (rev, etag) = common::version(&mut c, &name).await;
+    assert_eq!((l.revision, l.etag.as_str()), (rev, etag.as_str()));
+    assert_eq!(l.name, name);
+    assert_eq!(l.outlier_threshold, 3.5);
+    let ids: Vec<&str> = l.demonstrations.iter().map(|d| d.id.as_str()).collect();
+    assert_eq!(ids, ["d0", "d1", "d2", "d3"]);
+    let flagged: Vec<&str> = l
+        .demonstrations
+        .iter()
+        .filter(|d| d.outlier)
+        .map(|d| d.id.as_str())
+        .collect();
+    assert_eq!(flagged, ["d3"], "{l:#?}");
+    let off = &l.demonstrations[3];
+    assert!(off.outlier_score > 3.5, "{off:?}");
+    // A quarter of the 5 cm shift went into the mean: about 3.75 cm away.
+    assert!(
+        off.dtw_distance > 0.025 && off.dtw_distance < 0.05,
+        "{off:?}"
+    );
+    for d in &l.demonstrations[..3] {
+        assert!(
+            d.outlier_score < 3.5 && d.dtw_distance < off.dtw_distance / 2.0,
+            "{d:?}"
+        );
+        assert!(
+            d.samples > 300 && d.duration_s > 1.0 && d.path_length > 0.05,
+            "{d:?}"
+        );
+    }
+    assert!((off.path_length - l.demonstrations[0].path_length).abs() < 1e-9);
+    assert_eq!(off.samples, l.demonstrations[0].samples);
+
+    // Train with the outliers left out.
+    let trained = train(
+        &mut c,
+        &name,
+        pb::TrainingConfig {
+            exclude_outliers: true,
+            ..fixed(6)
+        },
+    )
+    .await
+    .expect("train excluding outliers");
+    let rep = trained.training_report.clone().unwrap();
+    assert_eq!(rep.excluded_demonstration_ids, ["d3"]);
+    assert_eq!(rep.demonstration_ids, ["d0", "d1", "d2"]);
+    assert!(!rep.warm_started);
+    assert_eq!(trained.state, pb::SkillState::Trained as i32);
+    let trained_rev = trained.revision;
+
+    // Every bad deletion is refused with its code and changes nothing.
+    let cases: Vec<(Vec<&str>, &str, Code, &str)> = vec![
+        (vec![], "", Code::InvalidArgument, "no demonstration ids"),
+        (vec!["d3", "nope"], "", Code::NotFound, "\"nope\""),
+        (vec!["d3", "d3"], "", Code::InvalidArgument, "twice"),
+        (vec![""], "", Code::InvalidArgument, "empty"),
+        (vec!["d3"], "1-stale", Code::Aborted, "etag"),
+        (
+            vec!["d0", "d1", "d2", "d3"],
+            "",
+            Code::FailedPrecondition,
+            "all 4",
+        ),
+    ];
+    for (ids, etag, code, words) in cases {
+        let e = delete(&mut c, &name, &ids, etag).await.unwrap_err();
+        assert_eq!(e.code(), code, "{ids:?}: {}", e.message());
+        assert!(e.message().contains(words), "{ids:?}: {}", e.message());
+        let now = common::latest(&mut c, &name).await;
+        assert_eq!(now.revision, trained_rev, "{ids:?} wrote a revision");
+        assert_eq!(now.demonstrations.len(), 4);
+        assert_eq!(now.state, pb::SkillState::Trained as i32);
+    }
+    let e = delete(&mut c, "skills/demos-nobody", &["d0"], "")
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::NotFound, "{}", e.message());
+    let e = delete(&mut c, "skills/Bad Name", &["d0"], "")
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument, "{}", e.message());
+    let e = c
+        .list_demonstrations(pb::ListDemonstrationsRequest {
+            name: name.clone(),
+            revision: 99,
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::NotFound, "{}", e.message());
+
+    // Delete the outlier under the current etag: a new revision, untrained.
+    let etag = common::latest(&mut c, &name).await.etag;
+    let r = delete(&mut c, &name, &["d3"], &etag)
+        .await
+        .expect("delete d3");
+    assert_eq!(r.deleted_ids, ["d3"]);
+    let after = r.skill.unwrap();
+    assert_eq!(after.revision, trained_rev + 1);
+    assert_eq!(after.state, pb::SkillState::Untrained as i32);
+    assert!(after.model.is_none() && after.training_report.is_none());
+    let ids: Vec<&str> = after.demonstrations.iter().map(|d| d.id.as_str()).collect();
+    assert_eq!(ids, ["d0", "d1", "d2"]);
+    let e = c
+        .reproduce(common::reproduce_request(
+            &name,
+            &common::scenario("sweep-0.json"),
+        ))
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::FailedPrecondition, "{}", e.message());
+    assert!(
+        list(&mut c, &name, 0)
+            .await
+            .demonstrations
+            .iter()
+            .all(|d| !d.outlier)
+    );
+    // The trained revision still holds it (and its model).
+    let old = list(&mut c, &name, trained_rev).await;
+    assert_eq!(old.demonstrations.len(), 4);
+    assert!(old.demonstrations[3].outlier);
+
+    // Warm start: from the model of the revision trained before the deletion.
+    let e = train(
+        &mut c,
+        &name,
+        pb::TrainingConfig {
+            warm_start: true,
+            ..fixed(6)
+        },
+    )
+    .await
+    .unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument, "{}", e.message());
+    let warm = train(
+        &mut c,
+        &name,
+        pb::TrainingConfig {
+            warm_start: true,
+            ..Default::default()
+        },
+    )
+    .await
+    .expect("warm start");
+    let rep = warm.training_report.clone().unwrap();
+    assert!(rep.warm_started);
+    assert_eq!(rep.warm_start_revision, trained_rev);
+    assert_eq!(rep.components, 6);
+    assert_eq!(rep.scores.len(), 1);
+    assert_eq!(rep.demonstration_ids, ["d0", "d1", "d2"]);
+    assert!(rep.excluded_demonstration_ids.is_empty());
+    assert_eq!(warm.state, pb::SkillState::Trained as i32);
+    let sc = common::scenario("sweep-0.json");
+    let rr = c
+        .reproduce(common::reproduce_request(&name, &sc))
+        .await
+        .expect("reproduce after warm start")
+        .into_inner();
+    let v = rr.verification.unwrap();
+    assert!(v.success, "{}", v.reason);
+    // The warm-started model fits about as well as a cold one.
+    let cold = train(&mut c, &name, fixed(6)).await.expect("cold retrain");
+    let cold_rep = cold.training_report.unwrap();
+    assert!(!cold_rep.warm_started && cold_rep.warm_start_revision == 0);
+    assert!(
+        rep.mean_log_likelihood
+            > cold_rep.mean_log_likelihood - 0.05 * cold_rep.mean_log_likelihood.abs(),
+        "warm {} cold {}",
+        rep.mean_log_likelihood,
+        cold_rep.mean_log_likelihood
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn warm_start_needs_a_model_and_small_sets_have_no_outliers() {
+    let srv = InProc::start().await;
+    let mut c = srv.client().await;
+    let s = common::create(&mut c, "demos-small", 2).await;
+    let all = demos_with_a_shifted_copy();
+    let two = vec![all[0].clone(), all[3].clone()];
+    common::upload(&mut c, &s.name, &s.etag, &two)
+        .await
+        .expect("upload");
+    // Two demonstrations 5 cm apart: neither is an outlier.
+    let l = list(&mut c, &s.name, 0).await;
+    assert_eq!(l.demonstrations.len(), 2);
+    assert!(l.demonstrations.iter().all(|d| !d.outlier), "{l:#?}");
+    // Each is about half the shift from the mean (less where DTW slides
+    // along the sloped path to meet it).
+    for d in &l.demonstrations {
+        assert!(d.dtw_distance > 0.012 && d.dtw_distance < 0.026, "{l:#?}");
+    }
+    // Never trained: nothing to warm-start from.
+    let e = train(
+        &mut c,
+        &s.name,
+        pb::TrainingConfig {
+            warm_start: true,
+            ..Default::default()
+        },
+    )
+    .await
+    .unwrap_err();
+    assert_eq!(e.code(), Code::FailedPrecondition, "{}", e.message());
+    assert!(e.message().contains("warm"), "{}", e.message());
+    // Excluding outliers with none to exclude trains on everything.
+    let t = train(
+        &mut c,
+        &s.name,
+        pb::TrainingConfig {
+            exclude_outliers: true,
+            ..fixed(3)
+        },
+    )
+    .await
+    .expect("train");
+    let rep = t.training_report.unwrap();
+    assert!(rep.excluded_demonstration_ids.is_empty());
+    assert_eq!(rep.demonstration_ids.len(), 2);
+    // An empty skill lists nothing.
+    let e = common::create(&mut c, "demos-empty", 2).await;
+    assert!(list(&mut c, &e.name, 0).await.demonstrations.is_empty());
+}
+
+/// The built `lfd` binary next to this test's `deps/` directory.
+fn lfd_binary() -> PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    let p = exe.parent().unwrap().parent().unwrap().join("lfd");
+    assert!(
+        p.is_file(),
+        "{} not built: run `cargo build --workspace --all-targets` first",
+        p.display()
+    );
+    p
+}
+
+fn lfd(server: &str, args: &[&str]) -> Output {
+    Command::new(lfd_binary())
+        .args(args)
+        .args(["--server", server])
+        .env_remove("LFD_SERVER")
+        .output()
+        .expect("lfd runs")
+}
+
+fn one_json(o: &Output) -> Value {
+    let text = String::from_utf8(o.stdout.clone()).expect("utf-8 stdout");
+    let mut it = serde_json::Deserializer::from_str(&text).into_iter::<Value>();
+    let v = it.next().expect("one JSON document").expect("valid JSON");
+    assert!(it.next().is_none(), "more than one JSON document:\n{text}");
+    v
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn cli_demo_list_rm_and_train_flags() {
+    let srv = InProc::start().await;
+    let url = srv.handle.url();
+    let dir = tempfile::tempdir().unwrap();
+    let mut files = vec![];
+    for (i, d) in demos_with_a_shifted_copy().iter().enumerate() {
+        let mut text = String::from("t,x,y\n");
+        for r in d {
+            text.push_str(&format!("{},{},{}\n", r[0], r[1], r[2]));
+        }
+        let p = dir.path().join(if i == 3 {
+            "shifted.csv".to_string()
+        } else {
+            format!("demo-{i}.csv")
+        });
+        std::fs::write(&p, text).unwrap();
+        files.push(p.display().to_string());
+    }
+    let run = |args: &[&str]| {
+        let url = url.clone();
+        let args: Vec<String> = args.iter().map(|s| s.to_string()).collect();
+        async move {
+            tokio::task::spawn_blocking(move || {
+                let a: Vec<&str> = args.iter().map(String::as_str).collect();
+                lfd(&url, &a)
+            })
+            .await
+            .unwrap()
+        }
+    };
+    let o = run(&["skill", "create", "cli-demos"]).await;
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mut up = vec!["demo", "upload", "cli-demos"];
+    up.extend(files.iter().map(String::as_str));
+    let o = run(&up).await;
+    assert!(o.status.success(), "{}", stderr(&o));
+
+    // --json: one array, one object per demonstration with the figures.
+    let o = run(&["demo", "list", "cli-demos", "--json"]).await;
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v = one_json(&o);
+    let arr = v.as_array().expect("a JSON array");
+    assert_eq!(arr.len(), 4);
+    for d in arr {
+        for k in [
+            "id",
+            "samples",
+            "duration",
+            "path_length",
+            "dtw_distance",
+            "outlier",
+            "outlier_score",
+        ] {
+            assert!(d.get(k).is_some(), "{k} missing: {d}");
+        }
+    }
+    let flagged: Vec<&str> = arr
+        .iter()
+        .filter(|d| d["outlier"] == true)
+        .map(|d| d["id"].as_str().unwrap())
+        .collect();
+    assert_eq!(flagged, ["shifted"], "{v:#}");
+    // The table names the outlier.
+    let o = run(&["demo", "list", "cli-demos"]).await;
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = String::from_utf8_lossy(&o.stdout).into_owned();
+    let line = table
+        .lines()
+        .find(|l| l.starts_with("shifted"))
+        .expect("a row for shifted");
+    assert!(line.trim_end().ends_with("yes"), "{table}");
+    assert!(table.contains("1 outlier(s)"), "{table}");
+
+    // --exclude-outliers: the report names it.
+    let o = run(&[
+        "train",
+        "cli-demos",
+        "--components",
+        "6",
+        "--exclude-outliers",
+        "--json",
+    ])
+    .await;
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rep = &one_json(&o)["training_report"];
+    assert_eq!(
+        rep["excluded_demonstration_ids"],
+        serde_json::json!(["shifted"]),
+        "{rep}"
+    );
+
+    // rm: an unknown id fails with the id named, exit 1, nothing on stdout.
+    let o = run(&["demo", "rm", "cli-demos", "shifted", "nope"]).await;
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(o.stdout.is_empty());
+    assert!(
+        stderr(&o).contains("NOT_FOUND") && stderr(&o).contains("nope"),
+        "{}",
+        stderr(&o)
+    );
+    let o = run(&["demo", "rm", "cli-demos"]).await;
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "an rm without ids must be a usage error"
+    );
+    let o = run(&["demo", "rm", "cli-demos", "shifted", "--json"]).await;
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v = one_json(&o);
+    assert_eq!(v["deleted_ids"], serde_json::json!(["shifted"]));
+    assert_eq!(v["skill"]["state"], "untrained", "{v}");
+    assert_eq!(v["skill"]["demonstrations"].as_array().unwrap().len(), 3);
+
+    // --warm-start, with and without a conflicting K.
+    let o = run(&["train", "cli-demos", "--warm-start", "--components", "4"]).await;
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let o = run(&["train", "cli-demos", "--warm-start", "--json"]).await;
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v = one_json(&o);
+    assert_eq!(v["state"], "trained");
+    assert_eq!(v["training_report"]["warm_started"], true, "{v}");
+    assert_eq!(v["training_report"]["components"], 6);
+    let o = run(&["train", "cli-demos", "--warm-start"]).await;
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("warm-started from the model of revision"));
+    // A skill never trained cannot warm-start: exit 1 with the reason.
+    let o = run(&["skill", "create", "cli-cold"]).await;
+    assert!(o.status.success());
+    let o = run(&["demo", "upload", "cli-cold", &files[0]]).await;
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = run(&["train", "cli-cold", "--warm-start"]).await;
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("FAILED_PRECONDITION"), "{}", stderr(&o));
+}
