@@ -106,7 +106,8 @@ async fn list_flag_delete_and_retrain_over_grpc() {
     assert_eq!(flagged, ["d3"], "{l:#?}");
     let off = &l.demonstrations[3];
     assert!(off.outlier_score > 3.5, "{off:?}");
-    // A quarter of the 5 cm shift went into the mean: about 3.75 cm away.
+    // A quarter of the 5 cm shift went into the mean (3.75 cm left); DTW
+    // slides along the sloped path to come closer still.
     assert!(
         off.dtw_distance > 0.025 && off.dtw_distance < 0.05,
         "{off:?}"

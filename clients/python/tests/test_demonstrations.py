@@ -38,7 +38,8 @@ def test_list_flags_the_shifted_demonstration_then_delete_and_retrain(client, ex
     assert [i for i, d in by_id.items() if d.outlier] == ["shifted"], listing
     off = by_id["shifted"]
     assert off.outlier_score > 3.5
-    # The mean moves by a quarter of the shift towards it: about 3.75 cm away.
+    # The mean moves by a quarter of the shift towards it (3.75 cm left), and DTW
+    # slides along the sloped path to come closer still (28.7 mm with these files).
     assert 0.025 < off.dtw_distance < 0.05, off.dtw_distance
     for i in ("demo-1", "demo-2", "demo-3"):
         d = by_id[i]
