@@ -372,6 +372,16 @@ impl ProgressTracker {
         }
     }
 
+    /// A tracker for a run with `config` and `options`: a warm start fits
+    /// one K (the model's), whatever `config.components` says.
+    pub fn for_run(config: &TrainConfig, options: &engine::TrainOptions) -> Self {
+        let mut t = Self::new(config);
+        if options.warm_start {
+            t.candidates = 1;
+        }
+        t
+    }
+
     /// The wire message of one progress event.
     pub fn message(&mut self, p: &TrainProgress) -> pb::TrainingProgress {
         let n = self.candidates as f64;
@@ -825,6 +835,22 @@ pub fn track_reply_to_pb(r: &engine::TrackReply) -> pb::TrackResponse {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_warm_start_reports_progress_over_one_candidate() {
+        let cfg = TrainConfig::default(); // BIC over 1..=10
+        let warm = engine::TrainOptions {
+            warm_start: true,
+            ..Default::default()
+        };
+        let done = TrainProgress::Learn(TrainEvent::CandidateDone(lfd_learn::select::score(
+            6, 3, 100.0, 300, 200.0, 4, true,
+        )));
+        let mut t = ProgressTracker::for_run(&cfg, &warm);
+        assert_eq!(t.message(&done).fraction, 0.99);
+        let mut cold = ProgressTracker::for_run(&cfg, &engine::TrainOptions::default());
+        assert!((cold.message(&done).fraction - 0.1).abs() < 1e-12);
+    }
 
     #[test]
     fn train_options_and_their_conflicts() {

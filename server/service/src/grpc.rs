@@ -252,7 +252,7 @@ impl SkillService for SkillServiceImpl {
             })
         };
         let engine = self.engine.clone();
-        let mut tracker = convert::ProgressTracker::new(&config);
+        let mut tracker = convert::ProgressTracker::for_run(&config, &options);
         let ptx = tx.clone();
         tokio::spawn(
             async move {
