@@ -126,6 +126,29 @@ async fn call_every_rpc(c: &mut AuthClient) -> Vec<(&'static str, &'static str, 
             ),
         ),
         (
+            "ListDemonstrations",
+            "read",
+            code(
+                c.list_demonstrations(pb::ListDemonstrationsRequest {
+                    name: n(),
+                    revision: 0,
+                })
+                .await,
+            ),
+        ),
+        (
+            "DeleteDemonstrations",
+            "write",
+            code(
+                c.delete_demonstrations(pb::DeleteDemonstrationsRequest {
+                    name: n(),
+                    ids: vec!["nobody".into()],
+                    etag: String::new(),
+                })
+                .await,
+            ),
+        ),
+        (
             "DeleteSkill",
             "admin",
             code(
@@ -195,7 +218,7 @@ async fn auth_scopes_are_enforced_on_every_rpc() {
     ] {
         let mut c = auth_client(&url, token).await;
         let results = call_every_rpc(&mut c).await;
-        assert_eq!(results.len(), 10);
+        assert_eq!(results.len(), 12);
         for (method, need, got) in results {
             let expected_refusal = if have.is_empty() {
                 Some(tonic::Code::Unauthenticated)
