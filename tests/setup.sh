@@ -9,7 +9,7 @@ APT=(
   # ROS 1 master, rospy and message packages (Sawyer bridge end-to-end tests)
   ros-core python3-rosmaster python3-rospy python3-genpy python3-std-msgs
   python3-sensor-msgs python3-trajectory-msgs python3-actionlib-msgs
-  python3-geometry-msgs python3-actionlib python3-roslib python3-rosgraph
+  python3-geometry-msgs python3-visualization-msgs python3-actionlib python3-roslib python3-rosgraph
   # PostgreSQL server (fleet store end-to-end tests)
   postgresql
   # metrics end-to-end test: a real Prometheus scrapes the server; promtool lints /metrics

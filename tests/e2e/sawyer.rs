@@ -440,3 +440,157 @@ async fn bridge_executes_a_skill_on_the_fake_sawyer() {
     );
     check_record(&rec, "e-stop");
 }
+
+/// `--mode stream --obstacle-topic`: the fake Sawyer publishes a ball (a
+/// `visualization_msgs/MarkerArray` SPHERE) that starts on the middle of
+/// the skill's path and slides away across it; the bridge tracks the skill
+/// through the service's Track stream and reaches the goal with 0 velocity
+/// or position violations, and the tool (FK of every commanded joint
+/// vector, 20 ms apart) keeps the margin from the ball where it was.
+#[tokio::test(flavor = "multi_thread")]
+async fn bridge_tracks_the_skill_around_a_moving_marker() {
+    if which("rosmaster").is_none() {
+        println!("skipped: rosmaster not installed");
+        return;
+    }
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf();
+    let tmp = tempfile::tempdir().unwrap();
+    let ros_home = tmp.path().join("ros");
+    std::fs::create_dir_all(&ros_home).unwrap();
+    let port = free_port();
+    let master = format!("http://127.0.0.1:{port}");
+    let mut m = Command::new("rosmaster")
+        .args(["--core", "-p", &port.to_string()])
+        .env("ROS_HOME", &ros_home)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_port(port, "rosmaster", &mut m);
+    let _master = Kill(m);
+
+    // The table frame is TABLE (origin 0.65, 0, 0.05, yaw 0); the skill's
+    // middle is near (0.65, 0.035) in the base frame, heading along
+    // (0.77, 0.64). The ball (radius 3 cm, on the table plane) starts there
+    // and moves 15 cm along the path's normal over 40 s (so it is still
+    // there when the approach ends).
+    const R: f64 = 0.03;
+    let (c, n) = ([0.65, 0.035, 0.05], [-0.64, 0.77]);
+    let path = format!(
+        "{},{},{},{},{},{},40.0,{R}",
+        c[0],
+        c[1],
+        c[2],
+        c[0] + 0.15 * n[0],
+        c[1] + 0.15 * n[1],
+        c[2]
+    );
+    let rec_path = tmp.path().join("record.json");
+    let mut f = Command::new("/usr/bin/python3")
+        .arg(repo.join("tests/sawyer/fake_sawyer.py"))
+        .arg("--msgs")
+        .arg(repo.join("clients/sawyer-bridge/msgs"))
+        .arg("--record")
+        .arg(&rec_path)
+        .arg("--gen-dir")
+        .arg(tmp.path().join("genpy"))
+        .args([
+            "--markers-topic",
+            "/perception/obstacles",
+            "--marker-path",
+            &path,
+        ])
+        .env("ROS_MASTER_URI", &master)
+        .env("ROS_IP", "127.0.0.1")
+        .env("ROS_HOME", &ros_home)
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while !rec_path.is_file() {
+        if let Ok(Some(s)) = f.try_wait() {
+            panic!("fake_sawyer.py exited: {s}");
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "fake Sawyer did not start"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let _fake = Kill(f);
+    let sport = free_port();
+    let server = format!("http://127.0.0.1:{sport}");
+    let mut s = Command::new(bin("lfd-server"))
+        .args(["--listen", &format!("127.0.0.1:{sport}")])
+        .arg("--store")
+        .arg(tmp.path().join("store.redb"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .unwrap();
+    wait_port(sport, "lfd-server", &mut s);
+    let _server = Kill(s);
+    tokio::time::timeout(Duration::from_secs(60), train_skill(&server))
+        .await
+        .expect("training the skill took over 60 s");
+
+    let args = [
+        "--server",
+        &server,
+        "--skill",
+        "sweep",
+        "--table",
+        TABLE,
+        "--json",
+        "--mode",
+        "stream",
+        "--obstacle-topic",
+        "/perception/obstacles",
+    ];
+    let (code, rep, err) = run_bridge(&args, &master, Duration::from_secs(120));
+    assert_eq!(code, 0, "tracking: {rep} {err}");
+    assert_eq!(rep["outcome"], "succeeded", "{rep}");
+    let tr = &rep["tracking"];
+    assert_eq!(tr["obstacles"], 1, "{tr}");
+    assert!(tr["answers"].as_u64().unwrap() > 100, "{tr}");
+    assert!(
+        tr["slowed_answers"].as_u64().unwrap() > 0,
+        "the ball changed nothing: {tr}"
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    let rec = record(&rec_path);
+    check_record(&rec, "tracking");
+    // the tool kept the margin from the ball where it was (the ball is on
+    // the table plane, so the 3-D distance is the footprint's at least)
+    let chain = lfd_kinematics::sawyer::chain("right_hand").unwrap();
+    let mut closest = f64::INFINITY;
+    for s in rec["commanded"].as_array().unwrap() {
+        let q: Vec<f64> = s["q"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
+        let b: Vec<f64> = s["marker"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
+        let p = chain.fk(&q).unwrap().translation.vector;
+        let d = ((p.x - b[0]).powi(2) + (p.y - b[1]).powi(2) + (p.z - b[2]).powi(2)).sqrt();
+        closest = closest.min(d - R - 0.004);
+    }
+    eprintln!("sawyer tracking: {tr}; closest {closest:.4} m");
+    assert!(closest.is_finite());
+    // 1 mm margin, less what the ball moves between a marker message
+    // (50 Hz) and the command that used it
+    assert!(
+        closest >= 0.001 - 0.0005,
+        "the tool came {closest} m from the ball"
+    );
+}

@@ -7,7 +7,10 @@ Speaks the driver's topics (shared/robots/sawyer/README.md):
   executes intera_core_msgs/JointCommand on /robot/limb/right/joint_command (POSITION mode)
   and serves control_msgs/FollowJointTrajectory on /robot/limb/right/follow_joint_trajectory
   (actionlib SimpleActionServer; cubic Hermite between points, like the Intera server);
-  an e-stop can be injected with std_msgs/Empty on /fake/estop.
+  an e-stop can be injected with std_msgs/Empty on /fake/estop;
+  with --markers-topic and --marker-path it publishes a moving obstacle as a
+  visualization_msgs/MarkerArray (one SPHERE marker in the base frame, 50 Hz), moving
+  linearly once the first joint command has arrived.
 Joints follow the commands but never faster than the real velocity limits nor beyond the
 position limits; every command that asks for more is counted as a violation. The record
 (max commanded velocity / limit, violations, final joints, ...) is written as JSON to
@@ -103,7 +106,18 @@ class FakeSawyer:
             "stop_received": 0,
             "estopped": False,
             "final_joints": {},
+            # with --marker-path: commanded joints every 20 ms and the marker's centre then,
+            # both on the clock of the first joint command
+            "commanded": [],
+            "marker_radius": 0.0,
         }
+        self.first_cmd = None
+        self.marker_path = [float(x) for x in args.marker_path.split(",")] if args.marker_path else None
+        self.marker_pub = None
+        if args.markers_topic and self.marker_path:
+            from visualization_msgs.msg import MarkerArray
+            self.marker_pub = rospy.Publisher(args.markers_topic, MarkerArray, queue_size=10)
+            self.rec["marker_radius"] = self.marker_path[7]
         rospy.init_node("fake_sawyer")
         self.js_pub = rospy.Publisher("/robot/joint_states", JointState, queue_size=10)
         self.st_pub = rospy.Publisher("/robot/state", RobotAssemblyState, queue_size=10)
@@ -174,6 +188,14 @@ class FakeSawyer:
                     self.note_velocity(j, (pos[j] - self.prev_cmd[1][j]) / dt)
             self.prev_cmd = (stamp, pos)
             self.cmd = (time.monotonic(), pos)
+            if self.marker_path:
+                now = time.monotonic()
+                if self.first_cmd is None:
+                    self.first_cmd = now
+                t = now - self.first_cmd
+                c = self.rec["commanded"]
+                if not c or t - c[-1]["t"] >= 0.02:
+                    c.append({"t": t, "q": pos, "marker": self.marker_at(t)})
 
     def on_goal(self, goal):
         from control_msgs.msg import FollowJointTrajectoryResult
@@ -300,6 +322,29 @@ class FakeSawyer:
         self.js_pub.publish(js)
         self.st_pub.publish(st)
 
+    def marker_at(self, t):
+        x0, y0, z0, x1, y1, z1, dur, _r = self.marker_path
+        u = min(max(t / dur, 0.0), 1.0)
+        return [x0 + u * (x1 - x0), y0 + u * (y1 - y0), z0 + u * (z1 - z0)]
+
+    def publish_marker(self):
+        from visualization_msgs.msg import Marker, MarkerArray
+        with self.lock:
+            t = 0.0 if self.first_cmd is None else time.monotonic() - self.first_cmd
+        c = self.marker_at(t)
+        m = Marker()
+        m.header.frame_id = "base"
+        m.header.stamp = self.rospy.Time.now()
+        m.ns = "fake"
+        m.id = 1
+        m.type = Marker.SPHERE
+        m.action = Marker.ADD
+        m.pose.position.x, m.pose.position.y, m.pose.position.z = c
+        m.pose.orientation.w = 1.0
+        m.scale.x = m.scale.y = m.scale.z = 2.0 * self.marker_path[7]
+        m.color.r, m.color.a = 1.0, 1.0
+        self.marker_pub.publish(MarkerArray(markers=[m]))
+
     def write_record(self):
         if not self.record_path:
             return
@@ -320,6 +365,8 @@ class FakeSawyer:
                 self.on_estop(None)
             self.step(now - last)
             last = now
+            if self.marker_pub is not None and int(now * 100) % 2 == 0:
+                self.publish_marker()
             if now - last_write > 0.1:
                 self.write_record()
                 last_write = now
@@ -336,6 +383,8 @@ def main():
     ap.add_argument("--record", default="", help="JSON file for the record")
     ap.add_argument("--gen-dir", default="", help="where to generate the message modules (default: a temp dir)")
     ap.add_argument("--estop-file", default="", help="an e-stop is injected when this file appears")
+    ap.add_argument("--markers-topic", default="", help="publish a moving obstacle marker on this topic")
+    ap.add_argument("--marker-path", default="", help="x0,y0,z0,x1,y1,z1,T,R: a sphere of radius R moving from p0 to p1 over T s")
     args, _ = ap.parse_known_args()
     if args.gen_dir:
         out = args.gen_dir

@@ -217,7 +217,7 @@ pub async fn run(client: &mut Client, ui: &Ui, sc: &Scenario, name: &str) -> Res
             run.stopped = true;
             break;
         }
-        if k % 100 == 0 {
+        if k.is_multiple_of(100) {
             ui.line(format!(
                 "  t = {t:.1} s: {} answers, last {:.2} ms",
                 k,

@@ -4,11 +4,13 @@
 //! or executes it over ROS 1 (user guide: `docs/sawyer.md`).
 #![warn(missing_docs)]
 
+mod markers;
 mod msgs;
 mod obstacles;
 mod plan;
 mod ros;
 mod timing;
+mod track;
 
 use std::path::PathBuf;
 
@@ -113,6 +115,16 @@ pub struct Args {
     /// Execution mode.
     #[arg(long, value_enum, default_value_t = Mode::Action)]
     pub mode: Mode,
+    /// Live, `--mode stream`: track the skill while obstacles move. Subscribes to this
+    /// `visualization_msgs/MarkerArray` topic (markers in the base frame; SPHERE, CUBE and
+    /// CYLINDER markers are obstacles, docs/sawyer.md), sends the obstacles to the service's
+    /// Track stream every 10 ms and streams its re-planned trajectories as joint commands.
+    #[arg(long, value_name = "TOPIC")]
+    pub obstacle_topic: Option<String>,
+    /// With `--obstacle-topic`: stop the run when no collision-free continuation has existed
+    /// for this long, seconds (the robot holds still meanwhile).
+    #[arg(long, default_value_t = 5.0)]
+    pub stop_timeout: f64,
     /// Live: largest joint deviation from the commanded trajectory before stopping, rad.
     #[arg(long, default_value_t = 0.15)]
     pub joint_tolerance: f64,
@@ -364,6 +376,9 @@ async fn run(args: &Args) -> anyhow::Result<()> {
         }
     }
     let chain = load_chain(args)?;
+    if let Some(topic) = &args.obstacle_topic {
+        return track_live(args, chain, topic).await;
+    }
     let rep = reproduce(args).await?;
     let cartesian = plan::to_base_frame(&rep.positions, rep.table).map_err(|e| anyhow!(e))?;
     let yaw = rep.table.map(|t| t.yaw).unwrap_or(0.0);
@@ -417,31 +432,37 @@ async fn run(args: &Args) -> anyhow::Result<()> {
     let master = args.ros_master.clone().ok_or_else(|| {
         anyhow!("no ROS master: pass --ros-master URL or set ROS_MASTER_URI (or use --dry-run)")
     })?;
-    let report = ros::execute(&master, args.mode, args.joint_tolerance, |current| {
-        match &rep.joints {
-            // The service's whole-arm joints, with the approach from the
-            // current joints prepended.
-            Some(qs) => plan::plan_joints(
-                &chain,
-                &cartesian,
-                &rep.times,
-                qs.clone(),
-                Some(current),
-                &settings,
-            ),
-            None => plan::plan(
-                &chain,
-                &cartesian,
-                &rep.times,
-                yaw,
-                // The same IK seed as a dry run: what was dry-run is what runs;
-                // the approach from the current joints is prepended.
-                &lfd_kinematics::sawyer::NEUTRAL,
-                Some(current),
-                &settings,
-            ),
-        }
-    })
+    let report = ros::execute(
+        &master,
+        args.mode,
+        args.joint_tolerance,
+        |current| {
+            match &rep.joints {
+                // The service's whole-arm joints, with the approach from the
+                // current joints prepended.
+                Some(qs) => plan::plan_joints(
+                    &chain,
+                    &cartesian,
+                    &rep.times,
+                    qs.clone(),
+                    Some(current),
+                    &settings,
+                ),
+                None => plan::plan(
+                    &chain,
+                    &cartesian,
+                    &rep.times,
+                    yaw,
+                    // The same IK seed as a dry run: what was dry-run is what runs;
+                    // the approach from the current joints is prepended.
+                    &lfd_kinematics::sawyer::NEUTRAL,
+                    Some(current),
+                    &settings,
+                ),
+            }
+        },
+        None,
+    )
     .await;
     let ok = report.outcome == "succeeded";
     if args.json {
@@ -450,6 +471,149 @@ async fn run(args: &Args) -> anyhow::Result<()> {
         println!("succeeded: {}", report.message);
     } else {
         eprintln!("{}: {}", report.outcome, report.message);
+    }
+    if !ok {
+        std::process::exit(1);
+    }
+    Ok(())
+}
+
+/// `--mode stream --obstacle-topic TOPIC`: an approach to the plan's start,
+/// then the Track stream fed with the topic's obstacles (see `track`).
+async fn track_live(args: &Args, chain: Chain, topic: &str) -> anyhow::Result<()> {
+    if args.dry_run || args.reproduction.is_some() {
+        bail!(
+            "--obstacle-topic tracks a live robot: it needs --skill, and no --dry-run or --reproduction"
+        );
+    }
+    if args.mode != Mode::Stream {
+        bail!(
+            "--obstacle-topic needs --mode stream (the re-planned trajectory is streamed as joint commands)"
+        );
+    }
+    if !(args.stop_timeout.is_finite() && args.stop_timeout > 0.0) {
+        bail!(
+            "--stop-timeout must be a number of seconds > 0, got {}",
+            args.stop_timeout
+        );
+    }
+    let master = args
+        .ros_master
+        .clone()
+        .ok_or_else(|| anyhow!("no ROS master: pass --ros-master URL or set ROS_MASTER_URI"))?;
+    let skill = args.skill.clone().unwrap_or_default();
+    let name = if skill.starts_with("skills/") {
+        skill
+    } else {
+        format!("skills/{skill}")
+    };
+    let mut client = pb::skill_service_client::SkillServiceClient::connect(args.server.clone())
+        .await
+        .with_context(|| format!("cannot connect to the skill service at {}", args.server))?;
+    let sk = client
+        .get_skill(pb::GetSkillRequest {
+            name: name.clone(),
+            revision: args.revision,
+        })
+        .await
+        .map_err(|s| anyhow!("GetSkill {name}: {}: {}", s.code(), s.message()))?
+        .into_inner()
+        .skill
+        .ok_or_else(|| anyhow!("GetSkill {name}: empty answer"))?;
+    let dim = sk.dimension as usize;
+    let table = match (dim, table_arg(args)?) {
+        (3, Some(_)) => bail!(
+            "skill {name} is 3-D (already in the base frame): --table applies to 2-D skills only"
+        ),
+        (3, None) => None,
+        (_, Some(t)) => Some(t),
+        (_, None) => sk
+            .robot
+            .as_ref()
+            .and_then(|r| r.table.as_ref())
+            .filter(|t| t.origin.len() == 3)
+            .map(|t| plan::Table {
+                origin: [t.origin[0], t.origin[1], t.origin[2]],
+                yaw: t.yaw,
+            }),
+    };
+    if dim == 2 && table.is_none() {
+        bail!(
+            "the skill is 2-D (a table skill): give --table x,y,z,yaw to place its task frame in the robot's base frame"
+        );
+    }
+    let yaw = table.map(|t| t.yaw).unwrap_or(0.0);
+    let orientation = track::tool_orientation(args.free_yaw, yaw);
+    let open = pb::TrackOpen {
+        name: name.clone(),
+        revision: args.revision,
+        start: args.start.clone(),
+        goal: args.goal.clone(),
+        tool_radius: args.tool_radius,
+        steps: args.steps,
+        ..Default::default()
+    };
+    // Joint steps are clamped to 95 % of the URDF velocity limits.
+    let mut tracking = track::Tracking::open(
+        &mut client,
+        open,
+        topic,
+        &args.base_frame,
+        chain.clone(),
+        table,
+        orientation,
+        0.95,
+        args.stop_timeout,
+    )
+    .await
+    .map_err(|e| anyhow!(e))?;
+    let settings = plan::PlanSettings {
+        speed_ratio: args.speed_ratio,
+        accel_per_velocity: args.accel_ratio,
+        jerk_per_acceleration: args.jerk_ratio,
+        free_yaw: args.free_yaw,
+        ..Default::default()
+    };
+    let start = tracking.start;
+    let report = ros::execute(
+        &master,
+        args.mode,
+        args.joint_tolerance,
+        |current| {
+            // the joint-space approach to the plan's start, then the live phase
+            plan::plan(
+                &chain,
+                &[start],
+                &[0.0],
+                yaw,
+                &lfd_kinematics::sawyer::NEUTRAL,
+                Some(current),
+                &settings,
+            )
+        },
+        Some(&mut tracking),
+    )
+    .await;
+    let summary = tracking.summary();
+    let ok = report.outcome == "succeeded";
+    if args.json {
+        let mut v = serde_json::to_value(&report)?;
+        v["tracking"] = serde_json::to_value(&summary)?;
+        println!("{v}");
+    } else {
+        if ok {
+            println!("succeeded: {}", report.message);
+        } else {
+            eprintln!("{}: {}", report.outcome, report.message);
+        }
+        println!(
+            "tracking: {} updates answered, round trip p50 {:.2} ms, p99 {:.2} ms; {} clamped ticks; {} obstacles on {topic}",
+            summary.answers,
+            summary.latency_p50_s * 1e3,
+            summary.latency_p99_s * 1e3,
+            summary.clamped_ticks,
+            summary.obstacles
+        );
     }
     if !ok {
         std::process::exit(1);

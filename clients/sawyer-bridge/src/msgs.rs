@@ -73,6 +73,14 @@ mod tests {
                 super::actionlib_msgs::GoalStatusArray::DESCRIPTION.md5sum,
             ),
             (
+                super::visualization_msgs::MarkerArray::DESCRIPTION.ros_type_name,
+                super::visualization_msgs::MarkerArray::DESCRIPTION.md5sum,
+            ),
+            (
+                super::visualization_msgs::Marker::DESCRIPTION.ros_type_name,
+                super::visualization_msgs::Marker::DESCRIPTION.md5sum,
+            ),
+            (
                 super::trajectory_msgs::JointTrajectory::DESCRIPTION.ros_type_name,
                 super::trajectory_msgs::JointTrajectory::DESCRIPTION.md5sum,
             ),

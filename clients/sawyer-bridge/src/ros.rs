@@ -10,8 +10,10 @@ use roslibrust::ros1::NodeHandle;
 use serde::Serialize;
 
 use crate::Mode;
+use crate::markers::MarkerScene;
 use crate::msgs::{
     actionlib_msgs, control_msgs, intera_core_msgs, sensor_msgs, std_msgs, trajectory_msgs,
+    visualization_msgs,
 };
 use crate::plan::{JointTrajectory, sample};
 
@@ -45,6 +47,27 @@ pub struct Report {
     pub max_joint_deviation: f64,
     /// Whether a stop was sent to the robot.
     pub stop_sent: bool,
+}
+
+/// A trajectory decided while it runs (`--obstacle-topic`): once the
+/// planned trajectory (the approach) has ended, the 100 Hz stream asks it
+/// for the joints of every tick.
+pub trait Live: Send {
+    /// The obstacle-marker topic to subscribe to, and the scene its messages update.
+    fn markers(&self) -> (String, Arc<Mutex<MarkerScene>>);
+    /// The joints to command `t` seconds into the live phase (0 at its
+    /// first tick), starting from `q0`, the approach's final joints.
+    fn step(&mut self, t: f64, q0: &[f64]) -> LiveStep;
+}
+
+/// What the live phase asks for at one tick.
+pub enum LiveStep {
+    /// Command these joints.
+    Joints(Vec<f64>),
+    /// At the goal: command these joints and settle there.
+    Arrived(Vec<f64>),
+    /// Stop the robot, for this reason.
+    Failed(String),
 }
 
 #[derive(Default)]
@@ -106,7 +129,13 @@ async fn wait_connected(ok: impl Fn() -> bool, secs: f64) -> bool {
 /// Connects, reads the current joints, asks `plan` for the trajectory (which
 /// must start at them), enables the robot and executes. Never panics; every
 /// outcome is a [`Report`].
-pub async fn execute<F>(master: &str, mode: Mode, joint_tolerance: f64, plan: F) -> Report
+pub async fn execute<F>(
+    master: &str,
+    mode: Mode,
+    joint_tolerance: f64,
+    plan: F,
+    live: Option<&mut dyn Live>,
+) -> Report
 where
     F: FnOnce(&[f64]) -> Result<JointTrajectory, String>,
 {
@@ -118,7 +147,7 @@ where
         mode: mode_name.into(),
         ..Default::default()
     };
-    match run(master, mode, joint_tolerance, plan, &mut report).await {
+    match run(master, mode, joint_tolerance, plan, live, &mut report).await {
         Ok(()) => report.outcome = "succeeded".into(),
         Err(msg) => {
             if report.outcome.is_empty() {
@@ -135,6 +164,7 @@ async fn run<F>(
     mode: Mode,
     tol: f64,
     plan: F,
+    mut live: Option<&mut dyn Live>,
     report: &mut Report,
 ) -> Result<(), String>
 where
@@ -199,6 +229,19 @@ where
             }
         });
     }
+    if let Some(l) = &live {
+        let (topic, scene) = l.markers();
+        let mut sub = nh
+            .subscribe::<visualization_msgs::MarkerArray>(&topic, 10)
+            .await
+            .map_err(|e| format!("subscribe {topic}: {e}"))?;
+        tokio::spawn(async move {
+            while let Some(m) = sub.next().await {
+                let Ok(m) = m else { continue };
+                scene.lock().expect("lock").apply(&m);
+            }
+        });
+    }
     let enable = nh
         .advertise::<std_msgs::Bool>(ENABLE, 1, false)
         .await
@@ -231,7 +274,7 @@ where
     };
     let traj = plan(&current)?;
     report.points = traj.points.len();
-    let final_q = traj
+    let mut final_q = traj
         .points
         .last()
         .map(|p| p.positions.clone())
@@ -402,6 +445,9 @@ where
     let mut tick = tokio::time::interval(Duration::from_millis(10));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let mut settle_since: Option<Instant> = None;
+    // The live phase: when it began and when it reached the goal (stream time).
+    let mut live_t0: Option<f64> = None;
+    let mut arrived_at: Option<f64> = if live.is_some() { None } else { Some(end_t) };
     let outcome: Result<(), String> = loop {
         tick.tick().await;
         if !started {
@@ -438,7 +484,22 @@ where
             }
         }
         let t = start.elapsed().as_secs_f64();
-        let (desired, _) = sample(&traj.points, t);
+        let desired = match live.as_deref_mut() {
+            Some(l) if t >= end_t && arrived_at.is_none() => {
+                let t_live = *live_t0.get_or_insert(t);
+                match l.step(t - t_live, &final_q) {
+                    LiveStep::Joints(q) => q,
+                    LiveStep::Arrived(q) => {
+                        arrived_at = Some(t);
+                        final_q = q.clone();
+                        q
+                    }
+                    LiveStep::Failed(e) => break Err(e),
+                }
+            }
+            Some(_) if arrived_at.is_some() => final_q.clone(),
+            _ => sample(&traj.points, t).0,
+        };
         if let Some(p) = &cmd_pub {
             let cmd = intera_core_msgs::JointCommand {
                 header: std_msgs::Header {
@@ -502,14 +563,17 @@ where
                 "action server ended the goal with status {status}, error_code {code}: {text}"
             ));
         }
-        if mode == Mode::Stream && t >= end_t {
+        if mode == Mode::Stream
+            && let Some(done_t) = arrived_at
+            && t >= done_t
+        {
             if final_err < 0.01 {
                 let since = *settle_since.get_or_insert_with(Instant::now);
                 if since.elapsed() > Duration::from_millis(50) {
                     break Ok(());
                 }
             }
-            if t > end_t + 3.0 {
+            if t > done_t + 3.0 {
                 break Err(format!(
                     "did not settle at the final joints: {final_err:.3} rad off 3 s after the end"
                 ));

@@ -300,8 +300,8 @@ impl Chain {
             cap_error(&mut e);
             let winv = limit_weights(q, &limits, &mut prev_grad);
             let mut jw = j.clone();
-            for i in 0..n {
-                jw.column_mut(i).scale_mut(winv[i]);
+            for (i, w) in winv.iter().enumerate() {
+                jw.column_mut(i).scale_mut(*w);
             }
             let Some(chol) = damped_normal(&jw, &j, opts.damping) else {
                 break;
