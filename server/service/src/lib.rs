@@ -7,6 +7,9 @@
 //! - [`server`]: configuration, binding, health, reflection, graceful shutdown.
 //! - [`http`]: the web inspector (`--http`): one embedded page and a JSON API.
 #![warn(missing_docs)]
+// No unwrap or expect on the request path; the few left are on constants
+// and startup construction, each allowed where it is with the reason.
+#![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used))]
 
 pub mod auth;
 pub mod catch_panic;

@@ -8,6 +8,10 @@
 //! method at start-up ([`RpcMetrics`]); labels come from closed sets (method
 //! names from the service descriptors, status code names, operation names,
 //! reproduction outcomes), never from request data, so cardinality is fixed.
+#![allow(
+    clippy::expect_used,
+    reason = "metrics are built once at startup from constant names, help texts and buckets (the unit tests build every one); encoding into a String cannot fail"
+)]
 use std::collections::HashMap;
 use std::sync::Arc;
 use std::time::Duration;

@@ -15,6 +15,10 @@ use crate::metrics::Metrics;
 /// The content type of the Prometheus text format.
 pub const CONTENT_TYPE: &str = "text/plain; version=0.0.4; charset=utf-8";
 
+#[allow(
+    clippy::expect_used,
+    reason = "a response built from constant, valid header names and values cannot fail"
+)]
 fn respond(
     metrics: &Metrics,
     req: &http::Request<hyper::body::Incoming>,

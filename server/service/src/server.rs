@@ -19,6 +19,8 @@ use crate::{Engine, Limits};
 
 /// Default `--listen` address.
 pub const DEFAULT_LISTEN: &str = "127.0.0.1:50051";
+/// The port of [`DEFAULT_LISTEN`].
+pub const DEFAULT_PORT: u16 = 50051;
 /// Default `--store`: an embedded redb file in the working directory.
 pub const DEFAULT_STORE: &str = "skills.redb";
 
@@ -45,7 +47,7 @@ pub struct ServerConfig {
 impl Default for ServerConfig {
     fn default() -> Self {
         Self {
-            listen: DEFAULT_LISTEN.parse().expect("valid default address"),
+            listen: std::net::SocketAddr::from(([127, 0, 0, 1], DEFAULT_PORT)),
             limits: Limits::default(),
             health_interval: Duration::from_secs(5),
             auth: None,
@@ -60,7 +62,7 @@ impl ServerConfig {
     /// The defaults, on `127.0.0.1:0` (a free port; for tests and in-process use).
     pub fn ephemeral() -> Self {
         Self {
-            listen: "127.0.0.1:0".parse().expect("valid address"),
+            listen: std::net::SocketAddr::from(([127, 0, 0, 1], 0)),
             ..Self::default()
         }
     }
@@ -430,4 +432,15 @@ async fn serve_bound(
     let _ = health_task.await;
     tracing::info!("lfd-server stopped");
     result.map_err(ServeError::from)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_default_address_is_the_documented_one() {
+        assert_eq!(
+            super::ServerConfig::default().listen.to_string(),
+            super::DEFAULT_LISTEN
+        );
+    }
 }

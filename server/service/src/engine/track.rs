@@ -183,14 +183,20 @@ impl Engine {
             let update_t = update.t;
             let planned = match split_flat_hulls(&mut update.obstacles, dim) {
                 Err(e) => Err(e),
-                Ok(()) => {
-                    let mut tr = tracker.take().expect("the tracker is back after each plan");
-                    self.plan_blocking(move || {
-                        let r = tr.update(&update);
-                        r.map(|a| (tr, a))
-                    })
-                    .await
-                }
+                Ok(()) => match tracker.take() {
+                    // it is put back after every plan; a stream whose plan
+                    // failed has ended before it gets here
+                    None => Err(EngineError::Internal(
+                        "the stream's tracker was lost after a failed plan".into(),
+                    )),
+                    Some(mut tr) => {
+                        self.plan_blocking(move || {
+                            let r = tr.update(&update);
+                            r.map(|a| (tr, a))
+                        })
+                        .await
+                    }
+                },
             };
             let reply = planned.map(|(tr, answer)| {
                 tracker = Some(tr);

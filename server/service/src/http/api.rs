@@ -68,7 +68,7 @@ pub fn http_status(code: tonic::Code) -> StatusCode {
     use tonic::Code as C;
     match code {
         C::Ok => StatusCode::OK,
-        C::Cancelled => StatusCode::from_u16(499).expect("valid status"),
+        C::Cancelled => StatusCode::from_u16(499).unwrap_or(StatusCode::BAD_REQUEST),
         C::Unknown | C::Internal | C::DataLoss => StatusCode::INTERNAL_SERVER_ERROR,
         C::InvalidArgument | C::FailedPrecondition | C::OutOfRange => StatusCode::BAD_REQUEST,
         C::DeadlineExceeded => StatusCode::GATEWAY_TIMEOUT,
@@ -273,6 +273,10 @@ pub fn route(method: &Method, path: &str) -> Result<Route, (StatusCode, String, 
     }
 }
 
+#[allow(
+    clippy::expect_used,
+    reason = "a response built from constant, valid header names and values cannot fail"
+)]
 fn json_response(status: StatusCode, v: &Value) -> Resp {
     http::Response::builder()
         .status(status)

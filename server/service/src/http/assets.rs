@@ -22,6 +22,10 @@ pub fn by_path(path: &str) -> Option<&'static str> {
 }
 
 /// The answer for an asset (see [`by_path`]).
+#[allow(
+    clippy::expect_used,
+    reason = "a response built from constant, valid header names and values cannot fail"
+)]
 pub fn response(path: &str, head: bool) -> http::Response<Full<Bytes>> {
     let (ctype, body): (&str, &'static str) = match path {
         "/" => ("text/html; charset=utf-8", INDEX_HTML),
