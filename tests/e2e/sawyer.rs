@@ -180,6 +180,92 @@ async fn train_skill(server: &str) {
     assert!(trained, "TrainSkill ended without the trained skill");
 }
 
+/// A ROS master on a free loopback port, the fake Sawyer (with `extra`
+/// arguments) and an `lfd-server`, stopped when dropped.
+struct Rig {
+    master: String,
+    server: String,
+    record: PathBuf,
+    estop: PathBuf,
+    _procs: Vec<Kill>,
+    _tmp: tempfile::TempDir,
+}
+
+impl Rig {
+    fn start(extra: &[&str]) -> Rig {
+        let repo = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .parent()
+            .unwrap()
+            .to_path_buf();
+        let tmp = tempfile::tempdir().unwrap();
+        let ros_home = tmp.path().join("ros");
+        std::fs::create_dir_all(&ros_home).unwrap();
+        let port = free_port();
+        let master = format!("http://127.0.0.1:{port}");
+        let mut m = Command::new("rosmaster")
+            .args(["--core", "-p", &port.to_string()])
+            .env("ROS_HOME", &ros_home)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        wait_port(port, "rosmaster", &mut m);
+        let mut procs = vec![Kill(m)];
+        let record = tmp.path().join("record.json");
+        let estop = tmp.path().join("estop");
+        let mut f = Command::new("/usr/bin/python3")
+            .arg(repo.join("tests/sawyer/fake_sawyer.py"))
+            .arg("--msgs")
+            .arg(repo.join("clients/sawyer-bridge/msgs"))
+            .arg("--record")
+            .arg(&record)
+            .arg("--estop-file")
+            .arg(&estop)
+            .arg("--gen-dir")
+            .arg(tmp.path().join("genpy"))
+            .args(extra)
+            .env("ROS_MASTER_URI", &master)
+            .env("ROS_IP", "127.0.0.1")
+            .env("ROS_HOME", &ros_home)
+            .stdout(Stdio::null())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .unwrap();
+        let t0 = Instant::now();
+        while !record.is_file() {
+            if let Ok(Some(s)) = f.try_wait() {
+                panic!("fake_sawyer.py exited: {s}");
+            }
+            assert!(
+                t0.elapsed() < Duration::from_secs(30),
+                "fake Sawyer did not start"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        procs.push(Kill(f));
+        let sport = free_port();
+        let server = format!("http://127.0.0.1:{sport}");
+        let mut s = Command::new(bin("lfd-server"))
+            .args(["--listen", &format!("127.0.0.1:{sport}")])
+            .arg("--store")
+            .arg(tmp.path().join("store.redb"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .unwrap();
+        wait_port(sport, "lfd-server", &mut s);
+        procs.push(Kill(s));
+        Rig {
+            master,
+            server,
+            record,
+            estop,
+            _procs: procs,
+            _tmp: tmp,
+        }
+    }
+}
+
 fn check_record(rec: &Value, what: &str) {
     assert_eq!(
         rec["velocity_violations"], 0,
@@ -212,73 +298,13 @@ async fn bridge_executes_a_skill_on_the_fake_sawyer() {
         println!("skipped: rosmaster not installed");
         return;
     }
-    let repo = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf();
-    let tmp = tempfile::tempdir().unwrap();
-    let ros_home = tmp.path().join("ros");
-    std::fs::create_dir_all(&ros_home).unwrap();
-
-    // ROS master.
-    let port = free_port();
-    let master = format!("http://127.0.0.1:{port}");
-    let mut m = Command::new("rosmaster")
-        .args(["--core", "-p", &port.to_string()])
-        .env("ROS_HOME", &ros_home)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    wait_port(port, "rosmaster", &mut m);
-    let _master = Kill(m);
-
-    // Fake Sawyer.
-    let rec_path = tmp.path().join("record.json");
-    let estop_path = tmp.path().join("estop");
-    let mut f = Command::new("/usr/bin/python3")
-        .arg(repo.join("tests/sawyer/fake_sawyer.py"))
-        .arg("--msgs")
-        .arg(repo.join("clients/sawyer-bridge/msgs"))
-        .arg("--record")
-        .arg(&rec_path)
-        .arg("--estop-file")
-        .arg(&estop_path)
-        .arg("--gen-dir")
-        .arg(tmp.path().join("genpy"))
-        .env("ROS_MASTER_URI", &master)
-        .env("ROS_IP", "127.0.0.1")
-        .env("ROS_HOME", &ros_home)
-        .stdout(Stdio::null())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .unwrap();
-    let t0 = Instant::now();
-    while !rec_path.is_file() {
-        if let Ok(Some(s)) = f.try_wait() {
-            panic!("fake_sawyer.py exited: {s}");
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(30),
-            "fake Sawyer did not start"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    let _fake = Kill(f);
-
-    // Skill service.
-    let sport = free_port();
-    let server = format!("http://127.0.0.1:{sport}");
-    let mut s = Command::new(bin("lfd-server"))
-        .args(["--listen", &format!("127.0.0.1:{sport}")])
-        .arg("--store")
-        .arg(tmp.path().join("store.redb"))
-        .stdout(Stdio::null())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .unwrap();
-    wait_port(sport, "lfd-server", &mut s);
-    let _server = Kill(s);
+    let rig = Rig::start(&[]);
+    let (master, server, rec_path, estop_path) = (
+        rig.master.clone(),
+        rig.server.clone(),
+        rig.record.clone(),
+        rig.estop.clone(),
+    );
     eprintln!("sawyer e2e: training");
     tokio::time::timeout(Duration::from_secs(60), train_skill(&server))
         .await
@@ -453,24 +479,6 @@ async fn bridge_tracks_the_skill_around_a_moving_marker() {
         println!("skipped: rosmaster not installed");
         return;
     }
-    let repo = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf();
-    let tmp = tempfile::tempdir().unwrap();
-    let ros_home = tmp.path().join("ros");
-    std::fs::create_dir_all(&ros_home).unwrap();
-    let port = free_port();
-    let master = format!("http://127.0.0.1:{port}");
-    let mut m = Command::new("rosmaster")
-        .args(["--core", "-p", &port.to_string()])
-        .env("ROS_HOME", &ros_home)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    wait_port(port, "rosmaster", &mut m);
-    let _master = Kill(m);
 
     // The table frame is TABLE (origin 0.65, 0, 0.05, yaw 0); the skill's
     // middle is near (0.65, 0.035) in the base frame, heading along
@@ -488,52 +496,13 @@ async fn bridge_tracks_the_skill_around_a_moving_marker() {
         c[1] + 0.15 * n[1],
         c[2]
     );
-    let rec_path = tmp.path().join("record.json");
-    let mut f = Command::new("/usr/bin/python3")
-        .arg(repo.join("tests/sawyer/fake_sawyer.py"))
-        .arg("--msgs")
-        .arg(repo.join("clients/sawyer-bridge/msgs"))
-        .arg("--record")
-        .arg(&rec_path)
-        .arg("--gen-dir")
-        .arg(tmp.path().join("genpy"))
-        .args([
-            "--markers-topic",
-            "/perception/obstacles",
-            "--marker-path",
-            &path,
-        ])
-        .env("ROS_MASTER_URI", &master)
-        .env("ROS_IP", "127.0.0.1")
-        .env("ROS_HOME", &ros_home)
-        .stdout(Stdio::null())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .unwrap();
-    let t0 = Instant::now();
-    while !rec_path.is_file() {
-        if let Ok(Some(s)) = f.try_wait() {
-            panic!("fake_sawyer.py exited: {s}");
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(30),
-            "fake Sawyer did not start"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    let _fake = Kill(f);
-    let sport = free_port();
-    let server = format!("http://127.0.0.1:{sport}");
-    let mut s = Command::new(bin("lfd-server"))
-        .args(["--listen", &format!("127.0.0.1:{sport}")])
-        .arg("--store")
-        .arg(tmp.path().join("store.redb"))
-        .stdout(Stdio::null())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .unwrap();
-    wait_port(sport, "lfd-server", &mut s);
-    let _server = Kill(s);
+    let rig = Rig::start(&[
+        "--markers-topic",
+        "/perception/obstacles",
+        "--marker-path",
+        &path,
+    ]);
+    let (master, server, rec_path) = (rig.master.clone(), rig.server.clone(), rig.record.clone());
     tokio::time::timeout(Duration::from_secs(60), train_skill(&server))
         .await
         .expect("training the skill took over 60 s");

@@ -204,17 +204,18 @@ fn reproduction_file(path: &std::path::Path, args: &Args) -> anyhow::Result<Repr
     })
 }
 
-async fn reproduce(args: &Args) -> anyhow::Result<Reproduction> {
-    if let Some(p) = &args.reproduction {
-        return reproduction_file(p, args);
-    }
+type Client = pb::skill_service_client::SkillServiceClient<tonic::transport::Channel>;
+
+/// Connects to the service and reads `--skill` at `--revision`; returns the
+/// client, the resource name and the skill.
+async fn fetch_skill(args: &Args) -> anyhow::Result<(Client, String, pb::Skill)> {
     let skill = args.skill.clone().unwrap_or_default();
     let name = if skill.starts_with("skills/") {
         skill
     } else {
         format!("skills/{skill}")
     };
-    let mut client = pb::skill_service_client::SkillServiceClient::connect(args.server.clone())
+    let mut client = Client::connect(args.server.clone())
         .await
         .with_context(|| format!("cannot connect to the skill service at {}", args.server))?;
     let skill = client
@@ -227,6 +228,27 @@ async fn reproduce(args: &Args) -> anyhow::Result<Reproduction> {
         .into_inner()
         .skill
         .ok_or_else(|| anyhow!("GetSkill {name}: empty answer"))?;
+    Ok((client, name, skill))
+}
+
+/// The table frame of the skill's robot binding, if it has one.
+fn bound_table(skill: &pb::Skill) -> Option<plan::Table> {
+    skill
+        .robot
+        .as_ref()
+        .and_then(|r| r.table.as_ref())
+        .filter(|t| t.origin.len() == 3)
+        .map(|t| plan::Table {
+            origin: [t.origin[0], t.origin[1], t.origin[2]],
+            yaw: t.yaw,
+        })
+}
+
+async fn reproduce(args: &Args) -> anyhow::Result<Reproduction> {
+    if let Some(p) = &args.reproduction {
+        return reproduction_file(p, args);
+    }
+    let (mut client, name, skill) = fetch_skill(args).await?;
     let dim = skill.dimension as usize;
     let obstacles = match &args.obstacles {
         Some(p) => obstacles::load(p, dim)?,
@@ -237,18 +259,9 @@ async fn reproduce(args: &Args) -> anyhow::Result<Reproduction> {
             bail!("{what} has {} numbers but skill {name} is {dim}-D", v.len());
         }
     }
-    let table = if let Some(t) = table_arg(args)? {
-        Some(t)
-    } else {
-        skill
-            .robot
-            .as_ref()
-            .and_then(|r| r.table.as_ref())
-            .filter(|t| t.origin.len() == 3)
-            .map(|t| plan::Table {
-                origin: [t.origin[0], t.origin[1], t.origin[2]],
-                yaw: t.yaw,
-            })
+    let table = match table_arg(args)? {
+        Some(t) => Some(t),
+        None => bound_table(&skill),
     };
     if dim == 3 && !args.table.is_empty() {
         bail!(
@@ -258,15 +271,7 @@ async fn reproduce(args: &Args) -> anyhow::Result<Reproduction> {
     let table = if dim == 3 { None } else { table };
     // Whole-arm planning on the service when the skill's binding places the
     // task in the same base frame the bridge uses.
-    let bound_table = skill
-        .robot
-        .as_ref()
-        .and_then(|r| r.table.as_ref())
-        .filter(|t| t.origin.len() == 3)
-        .map(|t| plan::Table {
-            origin: [t.origin[0], t.origin[1], t.origin[2]],
-            yaw: t.yaw,
-        });
+    let bound_table = bound_table(&skill);
     let whole_arm = !args.no_whole_arm
         && skill.robot.is_some()
         && (dim == 3 || (bound_table.is_some() && bound_table == table));
@@ -501,25 +506,7 @@ async fn track_live(args: &Args, chain: Chain, topic: &str) -> anyhow::Result<()
         .ros_master
         .clone()
         .ok_or_else(|| anyhow!("no ROS master: pass --ros-master URL or set ROS_MASTER_URI"))?;
-    let skill = args.skill.clone().unwrap_or_default();
-    let name = if skill.starts_with("skills/") {
-        skill
-    } else {
-        format!("skills/{skill}")
-    };
-    let mut client = pb::skill_service_client::SkillServiceClient::connect(args.server.clone())
-        .await
-        .with_context(|| format!("cannot connect to the skill service at {}", args.server))?;
-    let sk = client
-        .get_skill(pb::GetSkillRequest {
-            name: name.clone(),
-            revision: args.revision,
-        })
-        .await
-        .map_err(|s| anyhow!("GetSkill {name}: {}: {}", s.code(), s.message()))?
-        .into_inner()
-        .skill
-        .ok_or_else(|| anyhow!("GetSkill {name}: empty answer"))?;
+    let (mut client, name, sk) = fetch_skill(args).await?;
     let dim = sk.dimension as usize;
     let table = match (dim, table_arg(args)?) {
         (3, Some(_)) => bail!(
@@ -527,15 +514,7 @@ async fn track_live(args: &Args, chain: Chain, topic: &str) -> anyhow::Result<()
         ),
         (3, None) => None,
         (_, Some(t)) => Some(t),
-        (_, None) => sk
-            .robot
-            .as_ref()
-            .and_then(|r| r.table.as_ref())
-            .filter(|t| t.origin.len() == 3)
-            .map(|t| plan::Table {
-                origin: [t.origin[0], t.origin[1], t.origin[2]],
-                yaw: t.yaw,
-            }),
+        (_, None) => bound_table(&sk),
     };
     if dim == 2 && table.is_none() {
         bail!(
