@@ -561,49 +561,23 @@ pub fn reproduction_to_pb(o: &ReproduceOutcome) -> pb::ReproduceResponse {
         reference,
         verification: v,
     } = &o.reproduction;
+    let mut verification = verification_to_pb(v);
+    if let Some(a) = &o.arm {
+        verification
+            .clearances
+            .extend(a.clearances.iter().map(|c| pb::ObstacleClearance {
+                obstacle_id: c.obstacle_id.clone(),
+                clearance: c.clearance,
+                link: c.link.clone(),
+            }));
+        verification.arm_min_clearance = Some(a.min_clearance);
+        verification.worst_link = a.worst_link.clone();
+        verification.worst_obstacle = a.worst_obstacle.clone();
+    }
     pb::ReproduceResponse {
         trajectory: waypoints(trajectory),
         reference: waypoints(reference),
-        verification: Some(pb::Verification {
-            success: v.success,
-            min_clearance: v.min_clearance,
-            goal_error: v.goal_error,
-            max_deviation: v.max_deviation,
-            rms_deviation: v.rms_deviation,
-            adjusted_components: v.adjusted_components.iter().map(|&i| i as i32).collect(),
-            reason: v.reason.clone().unwrap_or_default(),
-            clearances: v
-                .clearances
-                .iter()
-                .map(|c| pb::ObstacleClearance {
-                    obstacle_id: c.obstacle_id.clone(),
-                    clearance: c.clearance,
-                    link: String::new(),
-                })
-                .chain(o.arm.iter().flat_map(|a| {
-                    a.clearances.iter().map(|c| pb::ObstacleClearance {
-                        obstacle_id: c.obstacle_id.clone(),
-                        clearance: c.clearance,
-                        link: c.link.clone(),
-                    })
-                }))
-                .collect(),
-            arm_min_clearance: o.arm.as_ref().map(|a| a.min_clearance),
-            worst_link: o
-                .arm
-                .as_ref()
-                .map(|a| a.worst_link.clone())
-                .unwrap_or_default(),
-            worst_obstacle: o
-                .arm
-                .as_ref()
-                .map(|a| a.worst_obstacle.clone())
-                .unwrap_or_default(),
-            max_turn: v.max_turn,
-            peak_acceleration: v.peak_acceleration,
-            peak_jerk: v.peak_jerk,
-            duration_ratio: v.duration_ratio,
-        }),
+        verification: Some(verification),
         timing: Some(pb::Timing {
             train_s: o.train_seconds,
             reproduce_s: o.reproduce_seconds,
@@ -775,6 +749,28 @@ fn track_status_to_pb(s: track::TrackStatus) -> pb::TrackStatus {
     }
 }
 
+/// A verification to the wire: the tool's figures and clearances (the
+/// whole-arm fields empty; a whole-arm answer adds them).
+fn verification_to_pb(v: &lfd_plan::Verification) -> pb::Verification {
+    pb::Verification {
+        success: v.success,
+        min_clearance: v.min_clearance,
+        goal_error: v.goal_error,
+        max_deviation: v.max_deviation,
+        rms_deviation: v.rms_deviation,
+        adjusted_components: v.adjusted_components.iter().map(|&i| i as i32).collect(),
+        reason: v.reason.clone().unwrap_or_default(),
+        clearances: clearances_to_pb(&v.clearances),
+        arm_min_clearance: None,
+        worst_link: String::new(),
+        worst_obstacle: String::new(),
+        max_turn: v.max_turn,
+        peak_acceleration: v.peak_acceleration,
+        peak_jerk: v.peak_jerk,
+        duration_ratio: v.duration_ratio,
+    }
+}
+
 fn clearances_to_pb(c: &[lfd_plan::ObstacleClearance]) -> Vec<pb::ObstacleClearance> {
     c.iter()
         .map(|c| pb::ObstacleClearance {
@@ -806,23 +802,7 @@ pub fn track_reply_to_pb(r: &engine::TrackReply) -> pb::TrackResponse {
         status: track_status_to_pb(a.status) as i32,
         stopped: a.status == track::TrackStatus::Stopping,
         rate: a.rate,
-        verification: Some(pb::Verification {
-            success: v.success,
-            min_clearance: v.min_clearance,
-            goal_error: v.goal_error,
-            max_deviation: v.max_deviation,
-            rms_deviation: v.rms_deviation,
-            adjusted_components: v.adjusted_components.iter().map(|&i| i as i32).collect(),
-            reason: v.reason.clone().unwrap_or_default(),
-            clearances: clearances_to_pb(&v.clearances),
-            arm_min_clearance: None,
-            worst_link: String::new(),
-            worst_obstacle: String::new(),
-            max_turn: v.max_turn,
-            peak_acceleration: v.peak_acceleration,
-            peak_jerk: v.peak_jerk,
-            duration_ratio: v.duration_ratio,
-        }),
+        verification: Some(verification_to_pb(v)),
         predicted_clearance: a.predicted_clearance,
         predicted_clearances: clearances_to_pb(&a.predicted_clearances),
         velocities: a
