@@ -42,6 +42,41 @@ type CacheKey = (String, i64, u64);
 pub(crate) type ModelCache = Mutex<HashMap<CacheKey, Arc<CachedModel>>>;
 
 impl Engine {
+    /// Runs planning work on the blocking pool under one of the planning
+    /// slots (Reproduce and Track share them); a panic becomes INTERNAL,
+    /// named by `what`.
+    pub(super) async fn plan_blocking<T, E, F>(
+        &self,
+        what: &'static str,
+        work: F,
+    ) -> Result<T, EngineError>
+    where
+        T: Send + 'static,
+        E: Into<EngineError> + Send + 'static,
+        F: FnOnce() -> Result<T, E> + Send + 'static,
+    {
+        let permit = self
+            .inner
+            .plan_slots
+            .clone()
+            .acquire_owned()
+            .await
+            .map_err(|e| EngineError::Internal(e.to_string()))?;
+        let out = tokio::task::spawn_blocking(move || {
+            let _permit = permit;
+            std::panic::catch_unwind(AssertUnwindSafe(work))
+        })
+        .await
+        .map_err(|e| EngineError::Internal(format!("{what} task failed: {e}")))?;
+        match out {
+            Ok(r) => r.map_err(Into::into),
+            Err(p) => Err(EngineError::Internal(format!(
+                "{what} failed unexpectedly: {}",
+                panic_message(p.as_ref())
+            ))),
+        }
+    }
+
     /// Plans a reproduction of a trained skill.
     pub async fn reproduce(&self, req: ReproduceRequest) -> Result<ReproduceOutcome, EngineError> {
         let name = names::parse(&req.name, true)?;
@@ -76,23 +111,15 @@ impl Engine {
         } else {
             None
         };
-        let permit = self
-            .inner
-            .plan_slots
-            .clone()
-            .acquire_owned()
-            .await
-            .map_err(|e| EngineError::Internal(e.to_string()))?;
-        let started = Instant::now();
         let planning = tracing::info_span!(
             "planning",
             obstacles = params.obstacles.len(),
             steps = params.steps
         );
-        let result = tokio::task::spawn_blocking(move || {
-            let _permit = permit;
-            let _entered = planning.enter();
-            std::panic::catch_unwind(AssertUnwindSafe(|| {
+        let (reproduction, arm, reproduce_seconds) = self
+            .plan_blocking("planning", move || {
+                let _entered = planning.enter();
+                let started = Instant::now();
                 let mut r = lfd_plan::reproduce(&model, &params)?;
                 let plan = match &arm {
                     Some((a, heights)) => {
@@ -110,21 +137,9 @@ impl Engine {
                     }
                     None => None,
                 };
-                Ok::<_, EngineError>((r, plan))
-            }))
-        })
-        .await
-        .map_err(|e| EngineError::Internal(format!("planning task failed: {e}")))?;
-        let reproduce_seconds = started.elapsed().as_secs_f64();
-        let (reproduction, arm) = match result {
-            Ok(r) => r?,
-            Err(p) => {
-                return Err(EngineError::Internal(format!(
-                    "planning failed unexpectedly: {}",
-                    panic_message(p.as_ref())
-                )));
-            }
-        };
+                Ok::<_, EngineError>((r, plan, started.elapsed().as_secs_f64()))
+            })
+            .await?;
         if let Some(m) = &self.inner.metrics {
             m.reproduction(&reproduction.verification, reproduce_seconds);
         }

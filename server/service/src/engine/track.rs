@@ -12,7 +12,6 @@
 //!   Reproduce.
 //! - A malformed update ends the stream with its error; the client closing
 //!   its side ends the stream after the last answer.
-use std::panic::AssertUnwindSafe;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
@@ -22,7 +21,6 @@ use tokio::sync::{Notify, mpsc};
 use tracing::Instrument;
 
 use super::Engine;
-use super::cancel::panic_message;
 use super::validate::{split_flat_hulls, validate_reproduce};
 use crate::EngineError;
 use crate::names;
@@ -101,7 +99,7 @@ impl Engine {
         split_flat_hulls(&mut setup.params.obstacles, dim)?;
         validate_reproduce(&setup.params, dim, &self.inner.limits)?;
         let (tracker, answer) = self
-            .plan_blocking(move || Tracker::start(model, &setup))
+            .plan_blocking("tracking", move || Tracker::start(model, &setup))
             .await?;
         let first = TrackReply {
             sequence: 0,
@@ -190,7 +188,7 @@ impl Engine {
                         "the stream's tracker was lost after a failed plan".into(),
                     )),
                     Some(mut tr) => {
-                        self.plan_blocking(move || {
+                        self.plan_blocking("tracking", move || {
                             let r = tr.update(&update);
                             r.map(|a| (tr, a))
                         })
@@ -213,35 +211,6 @@ impl Engine {
             if tx.send(reply).await.is_err() || failed {
                 return;
             }
-        }
-    }
-
-    /// Runs planning work on the blocking pool under a planning slot; a
-    /// panic becomes INTERNAL.
-    async fn plan_blocking<T, F>(&self, work: F) -> Result<T, EngineError>
-    where
-        T: Send + 'static,
-        F: FnOnce() -> Result<T, lfd_plan::PlanError> + Send + 'static,
-    {
-        let permit = self
-            .inner
-            .plan_slots
-            .clone()
-            .acquire_owned()
-            .await
-            .map_err(|e| EngineError::Internal(e.to_string()))?;
-        let out = tokio::task::spawn_blocking(move || {
-            let _permit = permit;
-            std::panic::catch_unwind(AssertUnwindSafe(work))
-        })
-        .await
-        .map_err(|e| EngineError::Internal(format!("planning task failed: {e}")))?;
-        match out {
-            Ok(r) => Ok(r?),
-            Err(p) => Err(EngineError::Internal(format!(
-                "tracking failed unexpectedly: {}",
-                panic_message(p.as_ref())
-            ))),
         }
     }
 }
