@@ -1,13 +1,11 @@
 //! The `--metrics-listen` endpoint: plain HTTP/1.1, `GET /metrics` in the
 //! Prometheus text format, `GET /` a one-line pointer, anything else 404.
 //! Separate from the gRPC port so that it can stay on a private interface.
-use std::convert::Infallible;
 use std::future::Future;
 use std::sync::Arc;
 
 use http_body_util::Full;
 use hyper::body::Bytes;
-use hyper_util::rt::TokioIo;
 use tokio::net::TcpListener;
 
 use crate::metrics::Metrics;
@@ -53,38 +51,16 @@ fn respond(
     }
 }
 
-/// Serves `metrics` on `listener` until `shutdown` completes.
+/// Serves `metrics` on `listener` until `shutdown` completes (the accept
+/// loop is the inspector's, [`crate::http::serve_http1`]).
 pub async fn serve(
     listener: TcpListener,
     metrics: Arc<Metrics>,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) {
-    tokio::pin!(shutdown);
-    loop {
-        let stream = tokio::select! {
-            _ = &mut shutdown => break,
-            accepted = listener.accept() => match accepted {
-                Ok((s, _)) => s,
-                Err(e) => {
-                    tracing::warn!(error = %e, "metrics listener: accept failed");
-                    tokio::time::sleep(std::time::Duration::from_millis(50)).await;
-                    continue;
-                }
-            },
-        };
-        let metrics = metrics.clone();
-        tokio::spawn(async move {
-            let service = hyper::service::service_fn(move |req| {
-                let resp = respond(&metrics, &req);
-                async move { Ok::<_, Infallible>(resp) }
-            });
-            let conn = hyper::server::conn::http1::Builder::new()
-                .timer(hyper_util::rt::TokioTimer::new())
-                .header_read_timeout(std::time::Duration::from_secs(10))
-                .serve_connection(TokioIo::new(stream), service);
-            if let Err(e) = conn.await {
-                tracing::debug!(error = %e, "metrics connection ended");
-            }
-        });
-    }
+    crate::http::serve_http1(listener, "metrics", shutdown, move |req| {
+        let resp = respond(&metrics, &req);
+        async move { resp }
+    })
+    .await;
 }

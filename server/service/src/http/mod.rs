@@ -15,6 +15,8 @@ use std::convert::Infallible;
 use std::future::Future;
 use std::sync::Arc;
 
+use http_body_util::Full;
+use hyper::body::Bytes;
 use hyper_util::rt::TokioIo;
 use tokio::net::TcpListener;
 use tokio::sync::watch;
@@ -36,6 +38,26 @@ pub async fn serve(
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) {
     let app = Arc::new(App::new(engine, auth));
+    serve_http1(listener, "inspector", shutdown, move |req| {
+        let app = app.clone();
+        async move { app.handle(req).await }
+    })
+    .await;
+}
+
+/// The HTTP/1.1 accept loop of the inspector and the metrics endpoint:
+/// `handle` answers each request; no Nagle delay; a 10 s header timeout;
+/// when `shutdown` completes, open connections close gracefully (in-flight
+/// requests finish, at most 10 s). `what` names the listener in logs.
+pub(crate) async fn serve_http1<H, F>(
+    listener: TcpListener,
+    what: &'static str,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+    handle: H,
+) where
+    H: Fn(http::Request<hyper::body::Incoming>) -> F + Clone + Send + Sync + 'static,
+    F: Future<Output = http::Response<Full<Bytes>>> + Send + 'static,
+{
     let (stop_tx, stop_rx) = watch::channel(false);
     let mut connections = tokio::task::JoinSet::new();
     tokio::pin!(shutdown);
@@ -45,20 +67,20 @@ pub async fn serve(
             accepted = listener.accept() => match accepted {
                 Ok((s, _)) => s,
                 Err(e) => {
-                    tracing::warn!(error = %e, "inspector listener: accept failed");
+                    tracing::warn!(error = %e, "{what} listener: accept failed");
                     tokio::time::sleep(std::time::Duration::from_millis(50)).await;
                     continue;
                 }
             },
         };
-        // Small JSON answers: do not let Nagle hold the last segment.
+        // Small answers: do not let Nagle hold the last segment.
         let _ = stream.set_nodelay(true);
-        let app = app.clone();
+        let handle = handle.clone();
         let mut stop = stop_rx.clone();
         connections.spawn(async move {
             let service = hyper::service::service_fn(move |req| {
-                let app = app.clone();
-                async move { Ok::<_, Infallible>(app.handle(req).await) }
+                let answer = handle(req);
+                async move { Ok::<_, Infallible>(answer.await) }
             });
             let conn = hyper::server::conn::http1::Builder::new()
                 .timer(hyper_util::rt::TokioTimer::new())
@@ -68,7 +90,7 @@ pub async fn serve(
             tokio::select! {
                 r = conn.as_mut() => {
                     if let Err(e) = r {
-                        tracing::debug!(error = %e, "inspector connection ended");
+                        tracing::debug!(error = %e, "{what} connection ended");
                     }
                 }
                 _ = stop.changed() => {
@@ -86,6 +108,6 @@ pub async fn serve(
         .await
         .is_err()
     {
-        tracing::warn!("inspector: connections still open after 10 s; closing them");
+        tracing::warn!("{what}: connections still open after 10 s; closing them");
     }
 }
