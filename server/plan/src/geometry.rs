@@ -132,6 +132,16 @@ macro_rules! dim_geometry {
             /// Signed distance from `p` to the obstacle surface and the unit
             /// direction in which moving `p` increases it.
             pub(crate) fn signed_point(&self, p: &V3) -> (f64, V3) {
+                if let Some((c, r)) = self.ball() {
+                    let w = p - c;
+                    let d = w.norm();
+                    return if d > 1e-15 { (d - r, w / d) } else { (-r, V3::x()) };
+                }
+                self.signed_point_parry(p)
+            }
+
+            /// [`Compiled::signed_point`] by parry's point projection.
+            pub(crate) fn signed_point_parry(&self, p: &V3) -> (f64, V3) {
                 let lp = self.iso.inverse_transform_point(&pt(p));
                 let proj = self.point_query().project_local_point(&lp, false);
                 let diff = lp - proj.point;
@@ -150,6 +160,21 @@ macro_rules! dim_geometry {
             /// Signed distance between the segment a-b and the obstacle, and the
             /// unit normal pointing from the obstacle towards the segment.
             pub(crate) fn signed_segment(&self, a: &V3, b: &V3) -> (f64, V3) {
+                if let Some((c, r)) = self.ball() {
+                    return super::ball_segment(&c, r, a, b);
+                }
+                if let Local::Capsule(k) = &self.local {
+                    let (p, q) = (self.iso * k.segment.a, self.iso * k.segment.b);
+                    let (p, q) = (back(&p.coords), back(&q.coords));
+                    if let Some(hit) = super::capsule_segment(&p, &q, k.radius, a, b) {
+                        return hit;
+                    }
+                }
+                self.signed_segment_gjk(a, b)
+            }
+
+            /// [`Compiled::signed_segment`] by GJK/EPA.
+            pub(crate) fn signed_segment_gjk(&self, a: &V3, b: &V3) -> (f64, V3) {
                 let la = self.iso.inverse_transform_point(&pt(a));
                 let lb = self.iso.inverse_transform_point(&pt(b));
                 let seg = Segment::new(la, lb);
@@ -185,10 +210,23 @@ macro_rules! dim_geometry {
 
             /// Support function h(n) = max over the obstacle of x·n (world frame).
             pub(crate) fn support_value(&self, n: &V3) -> f64 {
+                if let Some((c, r)) = self.ball() {
+                    return c.dot(n) + r * n.norm();
+                }
                 let ln = self.iso.inverse_transform_vector(&v(n));
                 let p = self.support().local_support_point(&ln);
                 let w = self.iso * p;
                 back(&w.coords).dot(n)
+            }
+
+            /// Centre and radius when the obstacle is a ball (disc or
+            /// sphere): its queries then have closed forms, which are
+            /// exact and several times cheaper than GJK.
+            fn ball(&self) -> Option<(V3, f64)> {
+                match &self.local {
+                    Local::Ball(b) => Some((back(&self.iso.translation.vector), b.radius)),
+                    _ => None,
+                }
             }
 
             /// Radius of a ball around [`Compiled::center`] that contains the obstacle.
@@ -359,6 +397,76 @@ impl Geometry {
     }
 }
 
+/// Signed distance between the segment a-b and the ball (c, r), and the
+/// unit normal from the ball towards the segment: the distance from c to
+/// the segment's closest point, minus r. A segment through the centre is
+/// pushed out perpendicular to itself (its least penetration).
+pub(crate) fn ball_segment(c: &V3, r: f64, a: &V3, b: &V3) -> (f64, V3) {
+    let ab = b - a;
+    let l2 = ab.norm_squared();
+    let t = if l2 > 0.0 {
+        ((c - a).dot(&ab) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let w = a + ab * t - c;
+    let d = w.norm();
+    if d > 1e-15 {
+        return (d - r, w / d);
+    }
+    // any unit vector perpendicular to the segment
+    let u = if l2 > 0.0 { ab / l2.sqrt() } else { V3::z() };
+    let k = if u.x.abs() < 0.9 { V3::x() } else { V3::y() };
+    let p = k - u * u.dot(&k);
+    (-r, p / p.norm())
+}
+
+/// Closest points of the segments p1-q1 and p2-q2 (C. Ericson, Real-Time
+/// Collision Detection, 2005, §5.1.9).
+pub(crate) fn closest_segment_points(p1: &V3, q1: &V3, p2: &V3, q2: &V3) -> (V3, V3) {
+    let (d1, d2, r) = (q1 - p1, q2 - p2, p1 - p2);
+    let (a, e, f) = (d1.norm_squared(), d2.norm_squared(), d2.dot(&r));
+    let tiny = 1e-300;
+    let (s, t) = if a <= tiny && e <= tiny {
+        (0.0, 0.0)
+    } else if a <= tiny {
+        (0.0, (f / e).clamp(0.0, 1.0))
+    } else {
+        let c = d1.dot(&r);
+        if e <= tiny {
+            ((-c / a).clamp(0.0, 1.0), 0.0)
+        } else {
+            let b = d1.dot(&d2);
+            let denom = a * e - b * b;
+            let s = if denom > 0.0 {
+                ((b * f - c * e) / denom).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let t = (b * s + f) / e;
+            if t < 0.0 {
+                ((-c / a).clamp(0.0, 1.0), 0.0)
+            } else if t > 1.0 {
+                (((b - c) / a).clamp(0.0, 1.0), 1.0)
+            } else {
+                (s, t)
+            }
+        }
+    };
+    (p1 + d1 * s, p2 + d2 * t)
+}
+
+/// Signed distance between the segment a-b and the capsule around p-q of
+/// radius `r`, with the unit normal from the capsule towards the segment:
+/// the segments' distance minus r. None when the segment crosses the
+/// capsule's axis (the penetration depth then needs EPA).
+pub(crate) fn capsule_segment(p: &V3, q: &V3, r: f64, a: &V3, b: &V3) -> Option<(f64, V3)> {
+    let (on_axis, on_seg) = closest_segment_points(p, q, a, b);
+    let w = on_seg - on_axis;
+    let d = w.norm();
+    (d > 1e-12).then(|| (d - r, w / d))
+}
+
 /// Distance from point `p` to segment a-b.
 pub(crate) fn point_segment_distance(p: &V3, a: &V3, b: &V3) -> f64 {
     let ab = b - a;
@@ -376,6 +484,92 @@ mod tests {
     use super::*;
     use nalgebra::DMatrix;
     use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        /// The closed forms for a ball agree with parry (GJK for segments,
+        /// point projection for points), in 2-D and 3-D, separated or not.
+        #[test]
+        fn ball_closed_forms_match_parry(
+            c in prop::array::uniform3(-0.05f64..0.05),
+            r in 0.001f64..0.03,
+            a in prop::array::uniform3(-0.08f64..0.08),
+            b in prop::array::uniform3(-0.08f64..0.08),
+            three in prop::bool::ANY,
+        ) {
+            let dim = if three { 3 } else { 2 };
+            let k = |p: [f64; 3]| V3::new(p[0], p[1], if three { p[2] } else { 0.0 });
+            let (c, a, b) = (k(c), k(a), k(b));
+            let o = Obstacle { id: "b".into(), shape: Shape::Sphere { center: c.as_slice()[..dim].to_vec(), radius: r } };
+            let (fast, parry_seg, fast_pt, parry_pt) = match Geometry::new(&o, dim).unwrap() {
+                Geometry::D2(g) => (g.signed_segment(&a, &b), g.signed_segment_gjk(&a, &b), g.signed_point(&a), g.signed_point_parry(&a)),
+                Geometry::D3(g) => (g.signed_segment(&a, &b), g.signed_segment_gjk(&a, &b), g.signed_point(&a), g.signed_point_parry(&a)),
+            };
+            // EPA (overlap) approximates the ball by a polytope
+            // reference: the distance along the segment is convex in its
+            // parameter, so a ternary search finds its minimum
+            let exact = convex_min(|t| (a + (b - a) * t - c).norm()) - r;
+            prop_assert!((fast.0 - exact).abs() < 1e-12, "closed form {} reference {exact}", fast.0);
+            // parry agrees in sign convention and normal; GJK on a curved
+            // shape stops within its tolerance (tens of micrometres seen at
+            // centimetre distances), EPA on overlap approximates the ball
+            prop_assert!((fast.0 - parry_seg.0).abs() < 1e-4, "closed form {} parry {}", fast.0, parry_seg.0);
+            if parry_seg.0 > 1e-6 {
+                prop_assert!((fast.1 - parry_seg.1).norm() < 1e-2, "normal {:?} vs {:?}", fast.1, parry_seg.1);
+                // the closed form's normal points exactly at the closest point
+                let q = c + fast.1 * (fast.0 + r);
+                prop_assert!(point_segment_distance(&q, &a, &b) < 1e-12);
+            }
+            prop_assert!((fast_pt.0 - parry_pt.0).abs() < 1e-12);
+            prop_assert!((fast_pt.1 - parry_pt.1).norm() < 1e-9);
+            let planar = three || fast.1.z == 0.0;
+            prop_assert!((fast.1.norm() - 1.0).abs() < 1e-12 && planar);
+        }
+    }
+
+    /// Minimum of a convex function on [0, 1] by ternary search.
+    fn convex_min(f: impl Fn(f64) -> f64) -> f64 {
+        let (mut lo, mut hi) = (0.0f64, 1.0f64);
+        for _ in 0..200 {
+            let (m1, m2) = (lo + (hi - lo) / 3.0, hi - (hi - lo) / 3.0);
+            if f(m1) < f(m2) { hi = m2 } else { lo = m1 }
+        }
+        f(0.5 * (lo + hi))
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        /// The closed form for a capsule is the segments' distance minus the
+        /// radius (checked against a search along the segment, the distance
+        /// to the axis being convex there) and agrees with parry.
+        #[test]
+        fn capsule_closed_form_matches_a_search_and_parry(
+            p in prop::array::uniform3(-0.05f64..0.05),
+            q in prop::array::uniform3(-0.05f64..0.05),
+            r in 0.001f64..0.02,
+            a in prop::array::uniform3(-0.08f64..0.08),
+            b in prop::array::uniform3(-0.08f64..0.08),
+            three in prop::bool::ANY,
+        ) {
+            let dim = if three { 3 } else { 2 };
+            let k = |v: [f64; 3]| V3::new(v[0], v[1], if three { v[2] } else { 0.0 });
+            let (p, q, a, b) = (k(p), k(q), k(a), k(b));
+            prop_assume!((p - q).norm() > 1e-4);
+            let o = Obstacle { id: "k".into(), shape: Shape::Capsule { a: p.as_slice()[..dim].to_vec(), b: q.as_slice()[..dim].to_vec(), radius: r } };
+            let (fast, gjk) = match Geometry::new(&o, dim).unwrap() {
+                Geometry::D2(g) => (g.signed_segment(&a, &b), g.signed_segment_gjk(&a, &b)),
+                Geometry::D3(g) => (g.signed_segment(&a, &b), g.signed_segment_gjk(&a, &b)),
+            };
+            let exact = convex_min(|t| point_segment_distance(&(a + (b - a) * t), &p, &q)) - r;
+            if exact > -r + 1e-9 {
+                prop_assert!((fast.0 - exact).abs() < 1e-11, "closed form {} search {exact}", fast.0);
+            }
+            if gjk.0 > 1e-6 {
+                prop_assert!((fast.0 - gjk.0).abs() < 1e-4, "closed form {} parry {}", fast.0, gjk.0);
+                prop_assert!((fast.1 - gjk.1).norm() < 1e-2);
+            }
+        }
+    }
 
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(24))]

@@ -31,6 +31,7 @@
 
 mod adaptive;
 mod answer;
+mod band;
 mod baselines;
 mod modulation;
 mod qp;

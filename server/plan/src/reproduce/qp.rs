@@ -14,70 +14,15 @@
 //! solved by Lawson and Hanson's active-set method (Solving Least Squares
 //! Problems, 1974, ch. 23), which is finite and exact; each free set is
 //! factored by a dense Cholesky of the small matrix M_PP (tens of rows).
+//! Rows of M are formed only for constraints that enter the free set; a
+//! warm start from the previous solve's active set is checked for
+//! optimality through the primal instead (e = G Aᵀ y, then β − A e ≤ tol
+//! for every constraint), so a converged iteration of the smoothing stage
+//! costs the free set's factor and one primal recovery, not all of M.
 //! This is the dual approach of Goldfarb and Idnani (1983) specialised to a
 //! Hessian whose inverse columns are cheap.
+use super::band::{BandCholesky, LANES};
 use crate::geometry::V3;
-
-/// Half-bandwidth of the Hessian: second differences couple waypoints two apart.
-pub(crate) const BAND: usize = 2;
-
-/// Symmetric positive definite band matrix, factored in place: `l[i][k]`
-/// holds L(i, i − k) of H = L Lᵀ.
-pub(crate) struct BandCholesky {
-    l: Vec<[f64; BAND + 1]>,
-}
-
-impl BandCholesky {
-    /// Factors the band matrix given by `h[i][k]` = H(i, i − k). None if
-    /// not positive definite.
-    pub(crate) fn new(mut h: Vec<[f64; BAND + 1]>) -> Option<Self> {
-        let n = h.len();
-        for i in 0..n {
-            for k in (1..=BAND.min(i)).rev() {
-                // L(i, i-k) = (H(i, i-k) - Σ_{m>k} L(i, i-m) L(i-k, i-m)) / L(i-k, i-k)
-                let j = i - k;
-                let mut s = h[i][k];
-                for m in k + 1..=BAND.min(i) {
-                    s -= h[i][m] * h[j][m - k];
-                }
-                h[i][k] = s / h[j][0];
-            }
-            let mut d = h[i][0];
-            for m in 1..=BAND.min(i) {
-                d -= h[i][m] * h[i][m];
-            }
-            if d <= 0.0 || !d.is_finite() {
-                return None;
-            }
-            h[i][0] = d.sqrt();
-        }
-        Some(Self { l: h })
-    }
-
-    /// Order of the matrix.
-    pub(crate) fn len(&self) -> usize {
-        self.l.len()
-    }
-
-    /// Solves H x = b in place.
-    pub(crate) fn solve(&self, b: &mut [f64]) {
-        let n = self.l.len();
-        for i in 0..n {
-            let mut s = b[i];
-            for k in 1..=BAND.min(i) {
-                s -= self.l[i][k] * b[i - k];
-            }
-            b[i] = s / self.l[i][0];
-        }
-        for i in (0..n).rev() {
-            let mut s = b[i];
-            for k in 1..=BAND.min(n - 1 - i) {
-                s -= self.l[i + k][k] * b[i + k];
-            }
-            b[i] = s / self.l[i][0];
-        }
-    }
-}
 
 /// One linear constraint a · (Σ_t c_t e_{p_t}) ≥ β on one or two waypoints.
 #[derive(Debug, Clone, Copy)]
@@ -99,16 +44,19 @@ pub(crate) struct DualQp {
     h: BandCholesky,
     /// Column of G per unknown index (slot into `cols`), usize::MAX = not computed.
     slot: Vec<usize>,
-    cols: Vec<Vec<f64>>,
-    used: usize,
+    /// The computed columns of G, `len()` values each.
+    cols: Vec<f64>,
     /// Column slots of each constraint's waypoints.
     slots: Vec<[usize; 2]>,
-    /// Whether row and column i of `m` are filled.
-    have: Vec<bool>,
-    m: Vec<f64>,
+    /// M_ii (with the ridge).
+    diag: Vec<f64>,
+    /// Row of M per constraint (slot into `rows`), usize::MAX = not formed.
+    row: Vec<usize>,
+    rows: Vec<f64>,
     chol: Vec<f64>,
     z: Vec<f64>,
-    rhs: Vec<f64>,
+    w: Vec<f64>,
+    scratch: Vec<f64>,
     /// Dual variables of the last solve.
     pub(crate) y: Vec<f64>,
 }
@@ -124,6 +72,26 @@ pub(crate) struct QpStatus {
     pub(crate) iterations: usize,
 }
 
+/// Σ a_i b_i with four partial sums (the additions overlap instead of
+/// waiting on each other).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut s = [0.0; 4];
+    let mut ca = a.chunks_exact(4);
+    let mut cb = b.chunks_exact(4);
+    for (x, y) in (&mut ca).zip(&mut cb) {
+        for c in 0..4 {
+            s[c] += x[c] * y[c];
+        }
+    }
+    let mut t = (s[0] + s[1]) + (s[2] + s[3]);
+    for (x, y) in ca.remainder().iter().zip(cb.remainder()) {
+        t += x * y;
+    }
+    t
+}
+
 impl DualQp {
     /// A solver for the Hessian factored in `h`.
     pub(crate) fn new(h: BandCholesky) -> Self {
@@ -132,33 +100,43 @@ impl DualQp {
             h,
             slot: vec![usize::MAX; n],
             cols: Vec::new(),
-            used: 0,
             slots: Vec::new(),
-            have: Vec::new(),
-            m: Vec::new(),
+            diag: Vec::new(),
+            row: Vec::new(),
+            rows: Vec::new(),
             chol: Vec::new(),
             z: Vec::new(),
-            rhs: Vec::new(),
+            w: Vec::new(),
+            scratch: Vec::new(),
             y: Vec::new(),
         }
     }
 
-    fn column(&mut self, p: usize) -> usize {
-        if self.slot[p] != usize::MAX {
-            return self.slot[p];
-        }
+    /// Column slot of G at unknown `p` (computed earlier).
+    fn col(&self, s: usize) -> &[f64] {
         let n = self.h.len();
-        if self.used == self.cols.len() {
-            self.cols.push(vec![0.0; n]);
+        &self.cols[s * n..(s + 1) * n]
+    }
+
+    /// Computes the missing columns of G for the unknowns in `ps`, four at
+    /// a time.
+    fn compute_columns(&mut self, ps: &[usize]) {
+        let n = self.h.len();
+        let mut todo: Vec<usize> = ps
+            .iter()
+            .copied()
+            .filter(|&p| self.slot[p] == usize::MAX)
+            .collect();
+        todo.sort_unstable();
+        todo.dedup();
+        for chunk in todo.chunks(LANES) {
+            self.h.unit_columns(chunk, &mut self.scratch);
+            for (c, &p) in chunk.iter().enumerate() {
+                let s = self.cols.len() / n;
+                self.cols.extend((0..n).map(|i| self.scratch[i * LANES + c]));
+                self.slot[p] = s;
+            }
         }
-        let c = &mut self.cols[self.used];
-        c.clear();
-        c.resize(n, 0.0);
-        c[p] = 1.0;
-        self.h.solve(c);
-        self.slot[p] = self.used;
-        self.used += 1;
-        self.used - 1
     }
 
     /// M_ik = (aᵢ·a_k) Σ_t Σ_u c_t c_u G[p_t, p_u], always evaluated with
@@ -171,7 +149,7 @@ impl DualQp {
             if ct == 0.0 {
                 continue;
             }
-            let col = &self.cols[self.slots[i][t]];
+            let col = self.col(self.slots[i][t]);
             for (pu, cu) in cons[k].terms {
                 if cu != 0.0 {
                     g += ct * cu * col[pu];
@@ -181,20 +159,37 @@ impl DualQp {
         cons[i].a.dot(&cons[k].a) * g
     }
 
-    /// Fills row and column k of M (the diagonal is already there).
+    /// M_ik from a formed row, else evaluated.
+    fn get(&self, cons: &[Constraint], i: usize, k: usize) -> f64 {
+        let m = self.diag.len();
+        if i == k {
+            self.diag[i]
+        } else if self.row[k] != usize::MAX {
+            self.rows[self.row[k] * m + i]
+        } else if self.row[i] != usize::MAX {
+            self.rows[self.row[i] * m + k]
+        } else {
+            self.entry(cons, i, k)
+        }
+    }
+
+    /// Forms row k of M.
     fn ensure(&mut self, cons: &[Constraint], k: usize) {
-        if self.have[k] {
+        if self.row[k] != usize::MAX {
             return;
         }
         let m = cons.len();
+        let base = self.rows.len();
+        self.rows.reserve(m);
         for i in 0..m {
-            if i != k {
-                let v = self.entry(cons, i, k);
-                self.m[i * m + k] = v;
-                self.m[k * m + i] = v;
-            }
+            let v = if i == k {
+                self.diag[k]
+            } else {
+                self.entry(cons, i, k)
+            };
+            self.rows.push(v);
         }
-        self.have[k] = true;
+        self.row[k] = base / m;
     }
 
     /// Solves the QP; writes the displacements (unknown index × 3) to `e`.
@@ -206,38 +201,56 @@ impl DualQp {
         tol: f64,
     ) -> QpStatus {
         let m = cons.len();
+        let ps: Vec<usize> = cons
+            .iter()
+            .flat_map(|c| {
+                let second = (c.terms[1].1 != 0.0).then_some(c.terms[1].0);
+                std::iter::once(c.terms[0].0).chain(second)
+            })
+            .collect();
+        self.compute_columns(&ps);
         self.slots.clear();
         for c in cons {
-            let s0 = self.column(c.terms[0].0);
+            let s0 = self.slot[c.terms[0].0];
             let s1 = if c.terms[1].1 != 0.0 {
-                self.column(c.terms[1].0)
+                self.slot[c.terms[1].0]
             } else {
                 usize::MAX
             };
             self.slots.push([s0, s1]);
         }
-        // M = A G Aᵀ: the diagonal now, a column when its constraint first
-        // enters the free set (most constraints never do)
-        self.m.clear();
-        self.m.resize(m * m, 0.0);
-        self.have.clear();
-        self.have.resize(m, false);
+        self.row.clear();
+        self.row.resize(m, usize::MAX);
+        self.rows.clear();
+        self.diag.clear();
         let mut diag_max: f64 = 0.0;
         for i in 0..m {
             let v = self.entry(cons, i, i);
-            self.m[i * m + i] = v;
+            self.diag.push(v);
             diag_max = diag_max.max(v);
         }
         // a tiny ridge keeps dependent constraints (neighbouring points with
         // nearly equal normals) factorable without changing the answer
         let ridge = 1e-12 * diag_max.max(1e-300);
-        for i in 0..m {
-            self.m[i * m + i] += ridge;
+        for d in self.diag.iter_mut() {
+            *d += ridge;
         }
         self.y.clear();
         self.y.resize(m, 0.0);
-        let iterations = self.lawson_hanson(cons, tol, warm);
-        // primal recovery e = G Aᵀ y
+        let (iterations, recovered) = self.lawson_hanson(cons, tol, warm, e);
+        if !recovered {
+            self.primal(cons, e);
+        }
+        let (violation, worst) = self.violations(cons, e);
+        QpStatus {
+            violation,
+            worst,
+            iterations,
+        }
+    }
+
+    /// Primal recovery e = G Aᵀ y.
+    fn primal(&self, cons: &[Constraint], e: &mut [V3]) {
         for v in e.iter_mut() {
             *v = V3::zeros();
         }
@@ -251,13 +264,17 @@ impl DualQp {
                 if ct == 0.0 {
                     continue;
                 }
-                let col = &self.cols[self.slots[i][t]];
+                let col = self.col(self.slots[i][t]);
                 let f = c.a * (yi * ct);
-                for (j, g) in col.iter().enumerate() {
-                    e[j] += f * *g;
+                for (v, g) in e.iter_mut().zip(col) {
+                    *v += f * *g;
                 }
             }
         }
+    }
+
+    /// The largest β − a·e over the constraints and where it is.
+    fn violations(&self, cons: &[Constraint], e: &[V3]) -> (f64, usize) {
         let mut violation = f64::NEG_INFINITY;
         let mut worst = 0;
         for (i, c) in cons.iter().enumerate() {
@@ -273,17 +290,22 @@ impl DualQp {
                 worst = i;
             }
         }
-        QpStatus {
-            violation,
-            worst,
-            iterations,
-        }
+        (violation, worst)
     }
 
     /// Lawson-Hanson active set on min ½ yᵀMy − βᵀy, y ≥ 0, started from
     /// the constraints flagged in `warm` (the previous solve's active set):
-    /// those with a positive solution on their own stay free.
-    fn lawson_hanson(&mut self, cons: &[Constraint], tol: f64, warm: &[bool]) -> usize {
+    /// those with a positive solution on their own stay free. When that
+    /// start already violates nothing (checked through the primal, written
+    /// to `e`), it is optimal and no row of M is formed. Returns the
+    /// iterations and whether `e` already holds the primal of the answer.
+    fn lawson_hanson(
+        &mut self,
+        cons: &[Constraint],
+        tol: f64,
+        warm: &[bool],
+        e: &mut [V3],
+    ) -> (usize, bool) {
         let m = cons.len();
         let mut free: Vec<usize> = Vec::with_capacity(m);
         let mut in_free = vec![false; m];
@@ -291,13 +313,12 @@ impl DualQp {
         // warm start: the flagged set, shrunk until its solution is positive
         for i in 0..m {
             if warm.get(i).copied().unwrap_or(false) {
-                self.ensure(cons, i);
                 free.push(i);
             }
         }
         while !free.is_empty() {
             iterations += 1;
-            if !self.factor_free(&free) {
+            if !self.factor_free(&free, cons) {
                 free.clear();
                 break;
             }
@@ -319,39 +340,71 @@ impl DualQp {
             }
             free.remove(worst);
         }
+        // the factor always matches `free` below (empty: no factor)
+        if free.is_empty() {
+            self.chol.clear();
+        } else {
+            self.primal(cons, e);
+            let optimal = cons.iter().enumerate().all(|(i, c)| {
+                in_free[i] || {
+                    let ae: f64 = c
+                        .terms
+                        .iter()
+                        .filter(|t| t.1 != 0.0)
+                        .map(|&(p, cf)| cf * c.a.dot(&e[p]))
+                        .sum();
+                    c.beta - ae <= tol
+                }
+            });
+            if optimal {
+                return (iterations, true);
+            }
+            for &k in &free {
+                self.ensure(cons, k);
+            }
+        }
+        let mut stale = false;
         let max_outer = 3 * m + 10;
         for _ in 0..max_outer {
             // gradient w = β − M y (the constraint violation of the current primal)
+            self.w.clear();
+            self.w.extend(cons.iter().map(|c| c.beta));
+            for &k in &free {
+                let yk = self.y[k];
+                let r = &self.rows[self.row[k] * m..(self.row[k] + 1) * m];
+                for (w, mk) in self.w.iter_mut().zip(r) {
+                    *w -= mk * yk;
+                }
+            }
             let mut best = None;
             let mut bw = tol;
             for i in 0..m {
-                if in_free[i] {
-                    continue;
-                }
-                let mut w = cons[i].beta;
-                for &k in &free {
-                    w -= self.m[i * m + k] * self.y[k];
-                }
-                if w > bw {
-                    bw = w;
+                if !in_free[i] && self.w[i] > bw {
+                    bw = self.w[i];
                     best = Some(i);
                 }
             }
             let Some(add) = best else { break };
+            if stale && !self.factor_free(&free, cons) {
+                return (iterations, false);
+            }
+            stale = false;
             self.ensure(cons, add);
             free.push(add);
             in_free[add] = true;
-            if !self.append_free(&free) {
+            if !self.append_free(&free, cons) {
                 // dependent on the free set: leave it out
                 free.pop();
-                return iterations;
+                return (iterations, false);
             }
             // inner loop: keep the free set's solution positive
-            let mut refactor = false;
             for _ in 0..(m + 5) {
                 iterations += 1;
-                if refactor && !self.factor_free(&free) {
-                    return iterations;
+                if stale {
+                    if !self.factor_free(&free, cons) {
+                        return (iterations, false);
+                    }
+                    stale = false;
                 }
                 self.solve_free(&free, cons);
                 let mut alpha = 1.0f64;
@@ -384,21 +437,21 @@ impl DualQp {
                         true
                     }
                 });
-                refactor = true;
+                stale = true;
                 if free.is_empty() {
                     break;
                 }
             }
         }
-        iterations
+        (iterations, false)
     }
 
     /// Dense Cholesky of M_PP (packed lower triangle); false if not
     /// positive definite.
-    fn factor_free(&mut self, free: &[usize]) -> bool {
+    fn factor_free(&mut self, free: &[usize], cons: &[Constraint]) -> bool {
         self.chol.clear();
         for p in 1..=free.len() {
-            if !self.append_free(&free[..p]) {
+            if !self.append_free(&free[..p], cons) {
                 return false;
             }
         }
@@ -406,20 +459,16 @@ impl DualQp {
     }
 
     /// Extends the factor of M_PP by the last constraint of `free` (O(p²)).
-    fn append_free(&mut self, free: &[usize]) -> bool {
+    fn append_free(&mut self, free: &[usize], cons: &[Constraint]) -> bool {
         let p = free.len();
-        let m = self.y.len();
         let last = free[p - 1];
         // the factor is stored as rows of growing length: row a at a(a+1)/2
         debug_assert_eq!(self.chol.len(), (p - 1) * p / 2);
         let base = self.chol.len();
         for b in 0..p {
-            let k = free[b];
-            let mut s = self.m[last * m + k];
             let rb = b * (b + 1) / 2;
-            for c in 0..b {
-                s -= self.chol[base + c] * self.chol[rb + c];
-            }
+            let s = self.get(cons, last, free[b])
+                - dot(&self.chol[base..base + b], &self.chol[rb..rb + b]);
             if b + 1 == p {
                 if s <= 0.0 || !s.is_finite() {
                     return false;
@@ -437,78 +486,29 @@ impl DualQp {
     fn solve_free(&mut self, free: &[usize], cons: &[Constraint]) {
         let p = free.len();
         let l = |a: usize, c: usize| a * (a + 1) / 2 + c;
-        self.rhs.clear();
-        self.rhs.extend(free.iter().map(|&i| cons[i].beta));
-        for a in 0..p {
-            let mut s = self.rhs[a];
-            for c in 0..a {
-                s -= self.chol[l(a, c)] * self.rhs[c];
-            }
-            self.rhs[a] = s / self.chol[l(a, a)];
-        }
-        for a in (0..p).rev() {
-            let mut s = self.rhs[a];
-            for c in a + 1..p {
-                s -= self.chol[l(c, a)] * self.rhs[c];
-            }
-            self.rhs[a] = s / self.chol[l(a, a)];
-        }
         self.z.clear();
-        self.z.extend_from_slice(&self.rhs);
+        self.z.extend(free.iter().map(|&i| cons[i].beta));
+        for a in 0..p {
+            let s = self.z[a] - dot(&self.chol[l(a, 0)..l(a, a)], &self.z[..a]);
+            self.z[a] = s / self.chol[l(a, a)];
+        }
+        // Lᵀ z = r, by rows of L: once z_a is final, remove it from the rows above
+        for a in (0..p).rev() {
+            let za = self.z[a] / self.chol[l(a, a)];
+            self.z[a] = za;
+            let row = &self.chol[l(a, 0)..l(a, a)];
+            for (zc, lac) in self.z[..a].iter_mut().zip(row) {
+                *zc -= lac * za;
+            }
+        }
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use super::super::band::tests::{band_from_dense, beam};
     use proptest::prelude::*;
-
-    fn band_from_dense(a: &[Vec<f64>]) -> Vec<[f64; BAND + 1]> {
-        (0..a.len())
-            .map(|i| {
-                let mut r = [0.0; BAND + 1];
-                for k in 0..=BAND.min(i) {
-                    r[k] = a[i][i - k];
-                }
-                r
-            })
-            .collect()
-    }
-
-    fn beam(n: usize, lambda: f64) -> Vec<Vec<f64>> {
-        let mut a = vec![vec![0.0; n]; n];
-        for i in 0..n {
-            a[i][i] += 1.0;
-        }
-        // second differences with fixed zero ends
-        for j in 0..n + 2 {
-            let idx = [j as isize - 2, j as isize - 1, j as isize];
-            let c = [1.0, -2.0, 1.0];
-            for (u, &iu) in idx.iter().enumerate() {
-                for (v, &iv) in idx.iter().enumerate() {
-                    if iu >= 0 && iv >= 0 && (iu as usize) < n && (iv as usize) < n {
-                        a[iu as usize][iv as usize] += lambda * c[u] * c[v];
-                    }
-                }
-            }
-        }
-        a
-    }
-
-    #[test]
-    fn band_cholesky_solves_the_beam() {
-        let n = 30;
-        let a = beam(n, 50.0);
-        let h = BandCholesky::new(band_from_dense(&a)).unwrap();
-        let b: Vec<f64> = (0..n).map(|i| (i as f64 * 0.7).sin()).collect();
-        let mut x = b.clone();
-        h.solve(&mut x);
-        for i in 0..n {
-            let r: f64 = (0..n).map(|k| a[i][k] * x[k]).sum();
-            assert!((r - b[i]).abs() < 1e-9, "row {i}: {r} vs {}", b[i]);
-        }
-        assert!(BandCholesky::new(vec![[-1.0, 0.0, 0.0]]).is_none());
-    }
 
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(32))]
@@ -545,6 +545,44 @@ mod tests {
                 let s = g(&e, c);
                 prop_assert!(s >= -1e-7);
                 prop_assert!(qp.y[i] * s.abs() < 1e-6 * (1.0 + qp.y[i]), "complementarity {i}: y {} slack {s}", qp.y[i]);
+            }
+        }
+
+        /// A solve warm-started from another problem's active set (the
+        /// smoothing stage's next iteration) reaches the same answer as a
+        /// cold solve, whether or not the warm set is still optimal.
+        #[test]
+        fn warm_start_reaches_the_cold_answer(
+            n in 6usize..40,
+            lambda in 0.1f64..200.0,
+            raw in prop::collection::vec((0usize..1000, 0.0f64..6.3, -0.5f64..2.0, -0.3f64..0.3), 1..16),
+        ) {
+            let make = |shift: bool| -> Vec<Constraint> {
+                raw.iter().map(|&(p, ang, beta, d)| {
+                    let ang = if shift { ang + 0.2 * d } else { ang };
+                    Constraint {
+                        terms: [(p % n, 1.0), (p % n, 0.0)],
+                        a: V3::new(ang.cos(), ang.sin(), 0.0),
+                        beta: if shift { beta + d } else { beta },
+                    }
+                }).collect()
+            };
+            let factor = || BandCholesky::new(band_from_dense(&beam(n, lambda))).unwrap();
+            let (first, second) = (make(false), make(true));
+            let mut qp = DualQp::new(factor());
+            let mut e = vec![V3::zeros(); n];
+            let st = qp.solve(&first, &[], &mut e, 1e-12);
+            prop_assume!(st.violation <= 1e-7);
+            let warm: Vec<bool> = qp.y.iter().map(|y| *y > 0.0).collect();
+            let mut warm_e = vec![V3::zeros(); n];
+            let ws = qp.solve(&second, &warm, &mut warm_e, 1e-12);
+            let mut cold = DualQp::new(factor());
+            let mut cold_e = vec![V3::zeros(); n];
+            let cs = cold.solve(&second, &[], &mut cold_e, 1e-12);
+            prop_assume!(cs.violation <= 1e-7);
+            prop_assert!(ws.violation <= 1e-7);
+            for j in 0..n {
+                prop_assert!((warm_e[j] - cold_e[j]).norm() < 1e-7 * (1.0 + cold_e[j].norm()), "waypoint {j}: {:?} vs {:?}", warm_e[j], cold_e[j]);
             }
         }
     }

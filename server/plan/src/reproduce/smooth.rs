@@ -29,7 +29,8 @@
 //! progress constraint, so the answer never reverses where the reference
 //! does not. The iteration stops when nothing moves by more than a
 //! micrometre.
-use super::qp::{BAND, BandCholesky, Constraint, DualQp};
+use super::band::{BAND, BandCholesky};
+use super::qp::{Constraint, DualQp};
 use super::scene::{Ctx, SceneObstacle};
 use crate::geometry::V3;
 

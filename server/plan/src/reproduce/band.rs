@@ -1,0 +1,196 @@
+//! The banded Cholesky factor of the smoothing stage's Hessian and the
+//! columns of its inverse.
+//!
+//! H = W + λ DᵀD is symmetric positive definite with half-bandwidth
+//! [`BAND`] (second differences couple waypoints two apart), so
+//! H = L Lᵀ costs O(n) and a column of G = H⁻¹ one forward and one backward
+//! substitution. The substitutions are first-order recurrences whose speed
+//! is bounded by the latency of each step, not by the arithmetic; the
+//! factor therefore keeps the reciprocals of its diagonal (a multiply
+//! instead of a divide per step) and [`BandCholesky::unit_columns`] runs
+//! four independent recurrences side by side (interleaved storage), which
+//! the processor overlaps.
+
+/// Half-bandwidth of the Hessian: second differences couple waypoints two apart.
+pub(crate) const BAND: usize = 2;
+
+/// Columns solved side by side in [`BandCholesky::unit_columns`].
+pub(crate) const LANES: usize = 4;
+
+/// Symmetric positive definite band matrix, factored: `l[i][k]` holds
+/// L(i, i − k) of H = L Lᵀ, and `inv[i]` = 1 / L(i, i).
+pub(crate) struct BandCholesky {
+    l: Vec<[f64; BAND + 1]>,
+    inv: Vec<f64>,
+}
+
+impl BandCholesky {
+    /// Factors the band matrix given by `h[i][k]` = H(i, i − k). None if
+    /// not positive definite.
+    pub(crate) fn new(mut h: Vec<[f64; BAND + 1]>) -> Option<Self> {
+        let n = h.len();
+        for i in 0..n {
+            for k in (1..=BAND.min(i)).rev() {
+                // L(i, i-k) = (H(i, i-k) - Σ_{m>k} L(i, i-m) L(i-k, i-m)) / L(i-k, i-k)
+                let j = i - k;
+                let mut s = h[i][k];
+                for m in k + 1..=BAND.min(i) {
+                    s -= h[i][m] * h[j][m - k];
+                }
+                h[i][k] = s / h[j][0];
+            }
+            let mut d = h[i][0];
+            for m in 1..=BAND.min(i) {
+                d -= h[i][m] * h[i][m];
+            }
+            if d <= 0.0 || !d.is_finite() {
+                return None;
+            }
+            h[i][0] = d.sqrt();
+        }
+        let inv = h.iter().map(|r| 1.0 / r[0]).collect();
+        Some(Self { l: h, inv })
+    }
+
+    /// Order of the matrix.
+    pub(crate) fn len(&self) -> usize {
+        self.l.len()
+    }
+
+    /// Solves H x = b in place.
+    pub(crate) fn solve(&self, b: &mut [f64]) {
+        let n = self.l.len();
+        for i in 0..n {
+            let mut s = b[i];
+            for k in 1..=BAND.min(i) {
+                s -= self.l[i][k] * b[i - k];
+            }
+            b[i] = s * self.inv[i];
+        }
+        for i in (0..n).rev() {
+            let mut s = b[i];
+            for k in 1..=BAND.min(n - 1 - i) {
+                s -= self.l[i + k][k] * b[i + k];
+            }
+            b[i] = s * self.inv[i];
+        }
+    }
+
+    /// Columns `ps` of G = H⁻¹ (at most [`LANES`]), interleaved into `out`:
+    /// G[i, ps[c]] lands at `out[i * LANES + c]`. Unused lanes hold zeros.
+    pub(crate) fn unit_columns(&self, ps: &[usize], out: &mut Vec<f64>) {
+        debug_assert!(!ps.is_empty() && ps.len() <= LANES);
+        let n = self.l.len();
+        out.clear();
+        out.resize(n * LANES, 0.0);
+        for (c, &p) in ps.iter().enumerate() {
+            out[p * LANES + c] = 1.0;
+        }
+        // forward: the right-hand sides are zero before their own index
+        let first = ps.iter().copied().min().unwrap_or(0);
+        for i in first..n {
+            let mut s = [0.0; LANES];
+            s.copy_from_slice(&out[i * LANES..(i + 1) * LANES]);
+            for k in 1..=BAND.min(i) {
+                let lk = self.l[i][k];
+                let prev = &out[(i - k) * LANES..(i - k + 1) * LANES];
+                for c in 0..LANES {
+                    s[c] -= lk * prev[c];
+                }
+            }
+            let inv = self.inv[i];
+            for c in 0..LANES {
+                out[i * LANES + c] = s[c] * inv;
+            }
+        }
+        for i in (0..n).rev() {
+            let mut s = [0.0; LANES];
+            s.copy_from_slice(&out[i * LANES..(i + 1) * LANES]);
+            for k in 1..=BAND.min(n - 1 - i) {
+                let lk = self.l[i + k][k];
+                let next = &out[(i + k) * LANES..(i + k + 1) * LANES];
+                for c in 0..LANES {
+                    s[c] -= lk * next[c];
+                }
+            }
+            let inv = self.inv[i];
+            for c in 0..LANES {
+                out[i * LANES + c] = s[c] * inv;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+
+    pub(crate) fn band_from_dense(a: &[Vec<f64>]) -> Vec<[f64; BAND + 1]> {
+        (0..a.len())
+            .map(|i| {
+                let mut r = [0.0; BAND + 1];
+                for k in 0..=BAND.min(i) {
+                    r[k] = a[i][i - k];
+                }
+                r
+            })
+            .collect()
+    }
+
+    /// W + λ DᵀD with fixed zero ends, dense.
+    pub(crate) fn beam(n: usize, lambda: f64) -> Vec<Vec<f64>> {
+        let mut a = vec![vec![0.0; n]; n];
+        for i in 0..n {
+            a[i][i] += 1.0;
+        }
+        for j in 0..n + 2 {
+            let idx = [j as isize - 2, j as isize - 1, j as isize];
+            let c = [1.0, -2.0, 1.0];
+            for (u, &iu) in idx.iter().enumerate() {
+                for (v, &iv) in idx.iter().enumerate() {
+                    if iu >= 0 && iv >= 0 && (iu as usize) < n && (iv as usize) < n {
+                        a[iu as usize][iv as usize] += lambda * c[u] * c[v];
+                    }
+                }
+            }
+        }
+        a
+    }
+
+    #[test]
+    fn band_cholesky_solves_the_beam() {
+        let n = 30;
+        let a = beam(n, 50.0);
+        let h = BandCholesky::new(band_from_dense(&a)).unwrap();
+        let b: Vec<f64> = (0..n).map(|i| (i as f64 * 0.7).sin()).collect();
+        let mut x = b.clone();
+        h.solve(&mut x);
+        for i in 0..n {
+            let r: f64 = (0..n).map(|k| a[i][k] * x[k]).sum();
+            assert!((r - b[i]).abs() < 1e-9, "row {i}: {r} vs {}", b[i]);
+        }
+        assert!(BandCholesky::new(vec![[-1.0, 0.0, 0.0]]).is_none());
+    }
+
+    #[test]
+    fn unit_columns_are_the_columns_of_the_inverse() {
+        let n = 25;
+        let a = beam(n, 7.0);
+        let h = BandCholesky::new(band_from_dense(&a)).unwrap();
+        for ps in [vec![0], vec![3, 24, 11], vec![5, 5, 0, 17]] {
+            let mut out = Vec::new();
+            h.unit_columns(&ps, &mut out);
+            for (c, &p) in ps.iter().enumerate() {
+                let mut e = vec![0.0; n];
+                e[p] = 1.0;
+                h.solve(&mut e);
+                for i in 0..n {
+                    assert!((out[i * LANES + c] - e[i]).abs() < 1e-14, "G[{i},{p}]");
+                }
+            }
+            for c in ps.len()..LANES {
+                assert!((0..n).all(|i| out[i * LANES + c] == 0.0));
+            }
+        }
+    }
+}
