@@ -54,6 +54,8 @@ pub(crate) struct DualQp {
     row: Vec<usize>,
     rows: Vec<f64>,
     chol: Vec<f64>,
+    /// 1 / diagonal of each row of `chol` (multiplies instead of divides).
+    cinv: Vec<f64>,
     z: Vec<f64>,
     w: Vec<f64>,
     scratch: Vec<f64>,
@@ -105,6 +107,7 @@ impl DualQp {
             row: Vec::new(),
             rows: Vec::new(),
             chol: Vec::new(),
+            cinv: Vec::new(),
             z: Vec::new(),
             w: Vec::new(),
             scratch: Vec::new(),
@@ -143,20 +146,17 @@ impl DualQp {
     /// i ≥ k so that M is exactly symmetric.
     fn entry(&self, cons: &[Constraint], i: usize, k: usize) -> f64 {
         let (i, k) = if i >= k { (i, k) } else { (k, i) };
-        let mut g = 0.0;
-        for t in 0..2 {
-            let ct = cons[i].terms[t].1;
-            if ct == 0.0 {
-                continue;
-            }
-            let col = self.col(self.slots[i][t]);
-            for (pu, cu) in cons[k].terms {
-                if cu != 0.0 {
-                    g += ct * cu * col[pu];
-                }
-            }
+        let (ci, ck) = (&cons[i], &cons[k]);
+        // a single-point constraint's second term has coefficient 0 (and a
+        // valid index), so it adds exactly nothing without a branch
+        let [(p0, c0), (p1, c1)] = ck.terms;
+        let col = self.col(self.slots[i][0]);
+        let mut g = ci.terms[0].1 * (c0 * col[p0] + c1 * col[p1]);
+        if ci.terms[1].1 != 0.0 {
+            let col = self.col(self.slots[i][1]);
+            g += ci.terms[1].1 * (c0 * col[p0] + c1 * col[p1]);
         }
-        cons[i].a.dot(&cons[k].a) * g
+        ci.a.dot(&ck.a) * g
     }
 
     /// M_ik from a formed row, else evaluated.
@@ -343,6 +343,7 @@ impl DualQp {
         // the factor always matches `free` below (empty: no factor)
         if free.is_empty() {
             self.chol.clear();
+            self.cinv.clear();
         } else {
             self.primal(cons, e);
             let optimal = cons.iter().enumerate().all(|(i, c)| {
@@ -450,6 +451,7 @@ impl DualQp {
     /// positive definite.
     fn factor_free(&mut self, free: &[usize], cons: &[Constraint]) -> bool {
         self.chol.clear();
+        self.cinv.clear();
         for p in 1..=free.len() {
             if !self.append_free(&free[..p], cons) {
                 return false;
@@ -473,10 +475,11 @@ impl DualQp {
                 if s <= 0.0 || !s.is_finite() {
                     return false;
                 }
-                self.chol.push(s.sqrt());
+                let d = s.sqrt();
+                self.chol.push(d);
+                self.cinv.push(1.0 / d);
             } else {
-                let d = self.chol[rb + b];
-                self.chol.push(s / d);
+                self.chol.push(s * self.cinv[b]);
             }
         }
         true
@@ -490,11 +493,11 @@ impl DualQp {
         self.z.extend(free.iter().map(|&i| cons[i].beta));
         for a in 0..p {
             let s = self.z[a] - dot(&self.chol[l(a, 0)..l(a, a)], &self.z[..a]);
-            self.z[a] = s / self.chol[l(a, a)];
+            self.z[a] = s * self.cinv[a];
         }
         // Lᵀ z = r, by rows of L: once z_a is final, remove it from the rows above
         for a in (0..p).rev() {
-            let za = self.z[a] / self.chol[l(a, a)];
+            let za = self.z[a] * self.cinv[a];
             self.z[a] = za;
             let row = &self.chol[l(a, 0)..l(a, a)];
             for (zc, lac) in self.z[..a].iter_mut().zip(row) {
