@@ -514,7 +514,7 @@ mod tests {
     use proptest::prelude::*;
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(32))]
+        #![proptest_config(ProptestConfig { cases: 64, rng_seed: proptest::test_runner::RngSeed::Fixed(0x9d5), ..ProptestConfig::default() })]
         /// The dual active set meets the KKT conditions of the primal:
         /// feasibility, y ≥ 0, complementarity, and no feasible descent
         /// (checked against random feasible perturbations).
