@@ -11,6 +11,8 @@
 //! four independent recurrences side by side (interleaved storage), which
 //! the processor overlaps.
 
+use crate::geometry::V3;
+
 /// Half-bandwidth of the Hessian: second differences couple waypoints two apart.
 pub(crate) const BAND: usize = 2;
 
@@ -71,6 +73,26 @@ impl BandCholesky {
             let mut s = b[i];
             for k in 1..=BAND.min(n - 1 - i) {
                 s -= self.l[i + k][k] * b[i + k];
+            }
+            b[i] = s * self.inv[i];
+        }
+    }
+
+    /// Solves H X = B in place for the three columns of B held as the
+    /// rows' vectors (one substitution for all three axes).
+    pub(crate) fn solve_v3(&self, b: &mut [V3]) {
+        let n = self.l.len();
+        for i in 0..n {
+            let mut s = b[i];
+            for k in 1..=BAND.min(i) {
+                s -= b[i - k] * self.l[i][k];
+            }
+            b[i] = s * self.inv[i];
+        }
+        for i in (0..n).rev() {
+            let mut s = b[i];
+            for k in 1..=BAND.min(n - 1 - i) {
+                s -= b[i + k] * self.l[i + k][k];
             }
             b[i] = s * self.inv[i];
         }
@@ -170,6 +192,22 @@ pub(crate) mod tests {
             assert!((r - b[i]).abs() < 1e-9, "row {i}: {r} vs {}", b[i]);
         }
         assert!(BandCholesky::new(vec![[-1.0, 0.0, 0.0]]).is_none());
+    }
+
+    #[test]
+    fn solve_v3_solves_each_axis() {
+        let n = 17;
+        let h = BandCholesky::new(band_from_dense(&beam(n, 3.0))).unwrap();
+        let b: Vec<V3> = (0..n).map(|i| V3::new(i as f64, (i as f64).sin(), -1.0)).collect();
+        let mut x = b.clone();
+        h.solve_v3(&mut x);
+        for axis in 0..3 {
+            let mut col: Vec<f64> = b.iter().map(|v| v[axis]).collect();
+            h.solve(&mut col);
+            for i in 0..n {
+                assert!((x[i][axis] - col[i]).abs() < 1e-14);
+            }
+        }
     }
 
     #[test]

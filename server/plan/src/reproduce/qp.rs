@@ -251,26 +251,18 @@ impl DualQp {
 
     /// Primal recovery e = G Aᵀ y.
     fn primal(&self, cons: &[Constraint], e: &mut [V3]) {
+        // e = H⁻¹ (Aᵀ y): the load at each waypoint, then one band solve
         for v in e.iter_mut() {
             *v = V3::zeros();
         }
-        for (i, c) in cons.iter().enumerate() {
-            let yi = self.y[i];
-            if yi == 0.0 {
-                continue;
-            }
-            for t in 0..2 {
-                let ct = c.terms[t].1;
-                if ct == 0.0 {
-                    continue;
-                }
-                let col = self.col(self.slots[i][t]);
-                let f = c.a * (yi * ct);
-                for (v, g) in e.iter_mut().zip(col) {
-                    *v += f * *g;
+        for (c, &yi) in cons.iter().zip(&self.y) {
+            if yi != 0.0 {
+                for (p, ct) in c.terms {
+                    e[p] += c.a * (yi * ct);
                 }
             }
         }
+        self.h.solve_v3(e);
     }
 
     /// The largest β − a·e over the constraints and where it is.
