@@ -7,6 +7,15 @@
 //!
 //! Signed distances are positive outside, zero on contact and negative
 //! (minus the penetration depth) when the shapes overlap.
+//!
+//! Balls (discs, spheres) and capsules are queried by closed forms: a
+//! point's or a segment's distance to the centre or the axis, minus the
+//! radius (segment-segment closest points after Ericson, Real-Time
+//! Collision Detection, §5.1.9). They are exact to rounding, where GJK on a
+//! curved support map stops at its tolerance (measured up to tens of
+//! micrometres at centimetre distances, always on the far side, which would
+//! overstate a clearance). Boxes and hulls go through parry's GJK/EPA, which
+//! terminates exactly on a polytope.
 
 use crate::ellipse::Ellipse;
 use crate::{Obstacle, Shape};
@@ -589,6 +598,35 @@ mod tests {
             let g = Geometry::new(&o, 2).unwrap();
             let gjk = g.signed_ellipse(&o, &e);
             prop_assert!((gjk - exact).abs() < 1e-7 + 1e-4 * exact, "gjk {gjk} eberly {exact}");
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 256, rng_seed: proptest::test_runner::RngSeed::Fixed(0xb0c5), ..ProptestConfig::default() })]
+        /// On a polytope GJK terminates exactly: a rotated box's distance to a
+        /// segment matches the exact point-box distance minimised along the
+        /// segment (convex there) to rounding. The verification relies on it.
+        #[test]
+        fn box_segment_distance_is_exact(
+            c in prop::array::uniform2(-0.05f64..0.05),
+            he in prop::array::uniform2(0.002f64..0.02),
+            yaw in -3.1f64..3.1,
+            a in prop::array::uniform2(-0.08f64..0.08),
+            b in prop::array::uniform2(-0.08f64..0.08),
+        ) {
+            let (c, a, b) = (V3::new(c[0], c[1], 0.0), V3::new(a[0], a[1], 0.0), V3::new(b[0], b[1], 0.0));
+            let o = Obstacle { id: "b".into(), shape: Shape::Box { center: vec![c.x, c.y], half_extents: he.to_vec(), yaw, orientation: None } };
+            let (d, _) = Geometry::new(&o, 2).unwrap().signed_segment(&a, &b);
+            let (cy, sy) = (yaw.cos(), yaw.sin());
+            let point = |p: V3| {
+                let w = p - c;
+                let (lx, ly) = (cy * w.x + sy * w.y, -sy * w.x + cy * w.y);
+                let (dx, dy) = ((lx.abs() - he[0]).max(0.0), (ly.abs() - he[1]).max(0.0));
+                (dx * dx + dy * dy).sqrt()
+            };
+            let exact = convex_min(|t| point(a + (b - a) * t));
+            prop_assume!(exact > 1e-6);
+            prop_assert!((d - exact).abs() < 1e-12, "GJK {d} exact {exact}");
         }
     }
 }

@@ -308,9 +308,12 @@ impl DualQp {
                 free.push(i);
             }
         }
+        // rows of the factor that are valid: those of free[..valid] (the
+        // factor of a leading block depends on that block only)
+        let mut valid = 0;
         while !free.is_empty() {
             iterations += 1;
-            if !self.factor_free(&free, cons) {
+            if !self.factor_free(&free, valid, cons) {
                 free.clear();
                 break;
             }
@@ -331,6 +334,8 @@ impl DualQp {
                 break;
             }
             free.remove(worst);
+            valid = worst;
+            self.truncate_factor(valid);
         }
         // the factor always matches `free` below (empty: no factor)
         if free.is_empty() {
@@ -356,7 +361,7 @@ impl DualQp {
                 self.ensure(cons, k);
             }
         }
-        let mut stale = false;
+        let mut valid = free.len();
         let max_outer = 3 * m + 10;
         for _ in 0..max_outer {
             // gradient w = β − M y (the constraint violation of the current primal)
@@ -378,10 +383,10 @@ impl DualQp {
                 }
             }
             let Some(add) = best else { break };
-            if stale && !self.factor_free(&free, cons) {
+            if valid < free.len() && !self.factor_free(&free, valid, cons) {
                 return (iterations, false);
             }
-            stale = false;
+            debug_assert_eq!(self.cinv.len(), free.len());
             self.ensure(cons, add);
             free.push(add);
             in_free[add] = true;
@@ -390,39 +395,51 @@ impl DualQp {
                 free.pop();
                 return (iterations, false);
             }
+            valid = free.len();
             // inner loop: keep the free set's solution positive
             for _ in 0..(m + 5) {
                 iterations += 1;
-                if stale {
-                    if !self.factor_free(&free, cons) {
+                if valid < free.len() {
+                    if !self.factor_free(&free, valid, cons) {
                         return (iterations, false);
                     }
-                    stale = false;
+                    valid = free.len();
                 }
                 self.solve_free(&free, cons);
+                // step from y towards z until the first free variable hits
+                // zero; that one (the blocking index) leaves the free set
+                // exactly, whatever the rounding of the step left in it
                 let mut alpha = 1.0f64;
-                let mut all_pos = true;
+                let mut blocking = None;
                 for (u, &i) in free.iter().enumerate() {
                     let zi = self.z[u];
                     if zi <= 0.0 {
-                        all_pos = false;
                         let yi = self.y[i];
                         let a = if yi - zi > 0.0 { yi / (yi - zi) } else { 0.0 };
-                        alpha = alpha.min(a);
+                        if blocking.is_none() || a < alpha {
+                            alpha = a;
+                            blocking = Some(u);
+                        }
                     }
                 }
-                if all_pos {
+                let Some(blocking) = blocking else {
                     for (u, &i) in free.iter().enumerate() {
                         self.y[i] = self.z[u];
                     }
                     break;
-                }
+                };
                 for (u, &i) in free.iter().enumerate() {
                     self.y[i] += alpha * (self.z[u] - self.y[i]);
                 }
+                self.y[free[blocking]] = 0.0;
+                let y = &mut self.y;
+                if let Some(u) = free.iter().position(|&i| y[i] <= 0.0) {
+                    valid = valid.min(u);
+                    self.truncate_factor(valid);
+                }
                 let y = &mut self.y;
                 free.retain(|&i| {
-                    if y[i] <= 1e-300 {
+                    if y[i] <= 0.0 {
                         y[i] = 0.0;
                         in_free[i] = false;
                         false
@@ -430,7 +447,6 @@ impl DualQp {
                         true
                     }
                 });
-                stale = true;
                 if free.is_empty() {
                     break;
                 }
@@ -441,15 +457,21 @@ impl DualQp {
 
     /// Dense Cholesky of M_PP (packed lower triangle); false if not
     /// positive definite.
-    fn factor_free(&mut self, free: &[usize], cons: &[Constraint]) -> bool {
-        self.chol.clear();
-        self.cinv.clear();
-        for p in 1..=free.len() {
+    fn factor_free(&mut self, free: &[usize], from: usize, cons: &[Constraint]) -> bool {
+        self.truncate_factor(from);
+        for p in from + 1..=free.len() {
             if !self.append_free(&free[..p], cons) {
                 return false;
             }
         }
         true
+    }
+
+    /// Keeps the factor's first `rows` rows (those of an unchanged leading
+    /// block of the free set).
+    fn truncate_factor(&mut self, rows: usize) {
+        self.chol.truncate(rows * (rows + 1) / 2);
+        self.cinv.truncate(rows);
     }
 
     /// Extends the factor of M_PP by the last constraint of `free` (O(p²)).
