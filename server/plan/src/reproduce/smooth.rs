@@ -149,9 +149,6 @@ pub(crate) fn smooth_path(
     let mut chords: Vec<usize> = Vec::new();
     let kappa = tu.progress;
     let mut best: Option<Vec<V3>> = None;
-    let (mut step, mut prev) = (vec![V3::zeros(); n], vec![V3::zeros(); n]);
-    let mut have_prev = false;
-    let mut last_active: Vec<u64> = Vec::new();
     for _ in 0..tu.max_iterations {
         cons.clear();
         keys.clear();
@@ -222,37 +219,9 @@ pub(crate) fn smooth_path(
         let mut delta: f64 = 0.0;
         for j in 1..n - 1 {
             let nx = reference[j] + e[j - 1];
-            step[j] = nx - x[j];
-            delta = delta.max(step[j].norm());
+            delta = delta.max((nx - x[j]).norm());
             x[j] = nx;
         }
-        // with the active set unchanged the iteration converges linearly
-        // (the normals turn as the points slide along the obstacles); the
-        // ratio of two successive steps extrapolates to its limit (Aitken's
-        // Δ² process, per path)
-        let same = active == last_active;
-        if same && have_prev {
-            let (mut sp, mut pp, mut ss) = (0.0, 0.0, 0.0);
-            for j in 1..n - 1 {
-                sp += step[j].dot(&prev[j]);
-                pp += prev[j].norm_squared();
-                ss += step[j].norm_squared();
-            }
-            let r = sp / pp.max(1e-300);
-            if r > 0.0 && r < 0.95 && sp > 0.98 * (pp * ss).sqrt() {
-                let f = r / (1.0 - r);
-                for j in 1..n - 1 {
-                    x[j] += step[j] * f;
-                }
-                have_prev = false;
-            } else {
-                std::mem::swap(&mut prev, &mut step);
-            }
-        } else {
-            std::mem::swap(&mut prev, &mut step);
-            have_prev = true;
-        }
-        last_active.clone_from(&active);
         // progress: no chord may run backwards along the reference
         let mut clean = true;
         for j in 0..n - 1 {
