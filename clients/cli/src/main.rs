@@ -330,8 +330,27 @@ struct PlotArgs {
     method: MethodArg,
 }
 
+/// Writes a line to stdout; when the reader has gone (`lfd … | head`) the
+/// process ends quietly with status 0, as Unix tools do, instead of a panic.
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        if let Err(e) = writeln!(std::io::stdout().lock(), $($arg)*) {
+            stdout_failed(&e);
+        }
+    }};
+}
+
+fn stdout_failed(e: &std::io::Error) -> ! {
+    if e.kind() == std::io::ErrorKind::BrokenPipe {
+        std::process::exit(Exit::Success.code());
+    }
+    eprintln!("error: cannot write to stdout: {e}");
+    std::process::exit(Exit::Input.code());
+}
+
 fn print_json(v: &serde_json::Value) {
-    println!("{}", serde_json::to_string_pretty(v).expect("serialisable"));
+    out!("{}", serde_json::to_string_pretty(v).expect("serialisable"));
 }
 
 /// Formats an error for stderr: gRPC statuses as `<code>: <message>`.
@@ -432,7 +451,7 @@ async fn run(cli: Cli) -> Result<Exit> {
                     if cli.json {
                         print_json(&skill_json(&s));
                     } else {
-                        println!(
+                        out!(
                             "created {} (dimension {}, revision {})",
                             s.name, s.dimension, s.revision
                         );
@@ -445,12 +464,12 @@ async fn run(cli: Cli) -> Result<Exit> {
                             &json!({"skills": skills.iter().map(skill_json).collect::<Vec<_>>()}),
                         );
                     } else {
-                        println!(
+                        out!(
                             "{:<40} {:>3} {:>9} {:>10}",
                             "NAME", "DIM", "REVISION", "STATE"
                         );
                         for s in &skills {
-                            println!(
+                            out!(
                                 "{:<40} {:>3} {:>9} {:>10}",
                                 short_name(&s.name),
                                 s.dimension,
@@ -466,7 +485,7 @@ async fn run(cli: Cli) -> Result<Exit> {
                         print_json(&skill_json(&s));
                     } else {
                         let j = skill_json(&s);
-                        println!(
+                        out!(
                             "{}  dimension {}  revision {}  etag {}  state {}",
                             s.name,
                             s.dimension,
@@ -475,10 +494,10 @@ async fn run(cli: Cli) -> Result<Exit> {
                             j["state"].as_str().unwrap_or("")
                         );
                         if !s.description.is_empty() {
-                            println!("  {}", s.description);
+                            out!("  {}", s.description);
                         }
                         for d in &s.demonstrations {
-                            println!(
+                            out!(
                                 "  demo {:<24} {:>6} samples {:>8.3} s",
                                 d.id, d.samples, d.duration
                             );
@@ -493,7 +512,7 @@ async fn run(cli: Cli) -> Result<Exit> {
                     if cli.json {
                         print_json(&json!({"deleted": convert::resource_name(&name)}));
                     } else {
-                        println!("deleted {}", convert::resource_name(&name));
+                        out!("deleted {}", convert::resource_name(&name));
                     }
                 }
             }
@@ -521,7 +540,7 @@ async fn run(cli: Cli) -> Result<Exit> {
             } else {
                 print!("{}", convert::demonstrations_table(&r));
                 let n = r.demonstrations.iter().filter(|d| d.outlier).count();
-                println!(
+                out!(
                     "{} revision {}: {} demonstration(s), {n} outlier(s) (score > {})",
                     r.name,
                     r.revision,
@@ -539,7 +558,7 @@ async fn run(cli: Cli) -> Result<Exit> {
             if cli.json {
                 print_json(&json!({"skill": skill_json(s), "deleted_ids": r.deleted_ids}));
             } else {
-                println!(
+                out!(
                     "removed {} from {} (revision {}, {} demonstration(s) left; train it again)",
                     r.deleted_ids.join(", "),
                     s.name,
@@ -569,7 +588,7 @@ async fn run(cli: Cli) -> Result<Exit> {
             if cli.json {
                 print_json(&skill_json(&s));
             } else {
-                println!("trained {} (revision {})", s.name, s.revision);
+                out!("trained {} (revision {})", s.name, s.revision);
                 if let Some(r) = &s.training_report {
                     print!("{}", rpc::report_table(r));
                 }
@@ -649,7 +668,7 @@ async fn run(cli: Cli) -> Result<Exit> {
             } else {
                 print_summary(repro, run.timing.1);
                 if let Some(cl) = &run.closed_loop {
-                    println!("{}", moving::summary(cl, &repro.verification));
+                    out!("{}", moving::summary(cl, &repro.verification));
                 }
             }
             // A moving scenario exits 0 whatever happened (its figures tell);
@@ -664,7 +683,7 @@ async fn run(cli: Cli) -> Result<Exit> {
             if cli.json {
                 print_json(&v);
             } else {
-                println!("{}", bench::table(&v));
+                out!("{}", bench::table(&v));
             }
         }
         Cmd::Eval(a) => {
@@ -672,7 +691,7 @@ async fn run(cli: Cli) -> Result<Exit> {
             if cli.json {
                 print_json(&v.0);
             } else {
-                println!("{}", v.1);
+                out!("{}", v.1);
             }
         }
         Cmd::Plot(a) => {
@@ -722,7 +741,7 @@ async fn run(cli: Cli) -> Result<Exit> {
             if cli.json {
                 print_json(&json!({"out": a.out.display().to_string()}));
             } else {
-                println!("wrote {}", a.out.display());
+                out!("wrote {}", a.out.display());
             }
         }
         Cmd::Completions { shell } => {
@@ -733,7 +752,7 @@ async fn run(cli: Cli) -> Result<Exit> {
             if cli.json {
                 print_json(&json!({"written": files}));
             } else if let Some(d) = &dir {
-                println!("wrote {} man pages to {}", files.len(), d.display());
+                out!("wrote {} man pages to {}", files.len(), d.display());
             }
         }
     }
@@ -742,7 +761,7 @@ async fn run(cli: Cli) -> Result<Exit> {
 
 fn print_summary(r: &lfd_plan::Reproduction, reproduce_s: f64) {
     let v = &r.verification;
-    println!(
+    out!(
         "{}: {} waypoints; min clearance {}; goal error {:.4} mm; deviation max {:.3} mm, rms {:.3} mm; adjusted components {:?}; planned in {:.2} ms",
         if v.success { "success" } else { "FAILED" },
         r.trajectory.len(),
@@ -758,14 +777,14 @@ fn print_summary(r: &lfd_plan::Reproduction, reproduce_s: f64) {
         reproduce_s * 1e3,
     );
     for c in &v.clearances {
-        println!(
+        out!(
             "  clearance to {:<12} {:.3} mm",
             c.obstacle_id,
             c.clearance * 1e3
         );
     }
     if let Some(reason) = &v.reason {
-        println!("  reason: {reason}");
+        out!("  reason: {reason}");
     }
 }
 
@@ -774,7 +793,7 @@ fn print_arm_summary(r: &pb::ReproduceResponse) {
         return;
     };
     let v = r.verification.clone().unwrap_or_default();
-    println!(
+    out!(
         "  whole arm: {} joint points ({}); closest link {}; tool tilt at most {:.3} deg",
         jt.points.len(),
         jt.joint_names.join(", "),
@@ -790,7 +809,7 @@ fn print_arm_summary(r: &pb::ReproduceResponse) {
         jt.max_tool_tilt.to_degrees(),
     );
     for c in v.clearances.iter().filter(|c| !c.link.is_empty()) {
-        println!(
+        out!(
             "  link {:<14} to {:<12} {:.3} mm",
             c.link,
             c.obstacle_id,

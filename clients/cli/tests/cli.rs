@@ -447,3 +447,30 @@ fn completions_and_man_pages() {
     assert!(dir.path().join("lfd-reproduce.1").is_file());
     assert!(dir.path().join("lfd-scenario-run.1").is_file());
 }
+
+#[test]
+fn a_reader_that_goes_away_ends_the_output_quietly() {
+    // `lfd scenario run … --json | head -c 64`: the pipe closes long before
+    // the document is written
+    use std::io::Read;
+    let f = data("sweep-0.json");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_lfd"))
+        .args(["scenario", "run", f.to_str().unwrap(), "--json"])
+        .env_remove("LFD_SERVER")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("lfd runs");
+    let mut head = [0u8; 64];
+    child
+        .stdout
+        .take()
+        .expect("stdout")
+        .read_exact(&mut head)
+        .expect("the first bytes");
+    // the read end is dropped here
+    let o = child.wait_with_output().expect("lfd ends");
+    assert_eq!(o.status.code(), Some(0), "stderr: {}", stderr(&o));
+    assert!(!stderr(&o).contains("panicked"), "{}", stderr(&o));
+    assert!(head.starts_with(b"{"));
+}

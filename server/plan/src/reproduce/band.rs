@@ -60,6 +60,7 @@ impl BandCholesky {
     }
 
     /// Solves H x = b in place.
+    #[cfg(test)]
     pub(crate) fn solve(&self, b: &mut [f64]) {
         let n = self.l.len();
         for i in 0..n {
