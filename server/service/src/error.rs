@@ -1,5 +1,5 @@
 //! The engine's error type. Each variant is one gRPC status code (the mapping
-//! is the single exhaustive match in `grpc::status_of`); every message says
+//! is the single exhaustive match behind `From<EngineError> for tonic::Status` in `grpc`); every message says
 //! what is wrong and what to change.
 use lfd_learn::LearnError;
 use lfd_plan::PlanError;

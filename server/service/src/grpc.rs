@@ -1,5 +1,5 @@
 //! Thin tonic handlers of `lfd.v1.SkillService`: decode with [`crate::convert`],
-//! call the [`Engine`], encode; errors go through [`status_of`], the one
+//! call the [`Engine`], encode; errors go through `From<EngineError> for Status`, the one
 //! exhaustive mapping from [`EngineError`] to gRPC status codes.
 use std::pin::Pin;
 use std::time::Duration;
@@ -36,9 +36,17 @@ pub fn bounded_message(mut m: String) -> String {
     m
 }
 
-/// The one mapping from domain errors to gRPC status codes.
+/// The one mapping from domain errors to gRPC status codes (the message
+/// bounded to [`MAX_STATUS_MESSAGE_BYTES`]); handlers use it through `?`.
+impl From<EngineError> for Status {
+    fn from(e: EngineError) -> Status {
+        status_code_of(e.map_message(bounded_message))
+    }
+}
+
+/// [`Status::from`] as a function, for `map_err`.
 pub fn status_of(e: EngineError) -> Status {
-    status_code_of(e.map_message(bounded_message))
+    Status::from(e)
 }
 
 fn status_code_of(e: EngineError) -> Status {
@@ -129,8 +137,8 @@ impl SkillService for SkillServiceImpl {
         &self,
         request: Request<pb::CreateSkillRequest>,
     ) -> Result<Response<pb::CreateSkillResponse>, Status> {
-        let new = convert::new_skill_from_pb(request.into_inner()).map_err(status_of)?;
-        let r = self.engine.create_skill(new).await.map_err(status_of)?;
+        let new = convert::new_skill_from_pb(request.into_inner())?;
+        let r = self.engine.create_skill(new).await?;
         Ok(Response::new(pb::CreateSkillResponse {
             skill: Some(convert::skill_to_pb(&r, true)),
         }))
@@ -141,11 +149,7 @@ impl SkillService for SkillServiceImpl {
         request: Request<pb::GetSkillRequest>,
     ) -> Result<Response<pb::GetSkillResponse>, Status> {
         let r = request.into_inner();
-        let rec = self
-            .engine
-            .get_skill(&r.name, r.revision)
-            .await
-            .map_err(status_of)?;
+        let rec = self.engine.get_skill(&r.name, r.revision).await?;
         Ok(Response::new(pb::GetSkillResponse {
             skill: Some(convert::skill_to_pb(&rec, true)),
         }))
@@ -159,8 +163,7 @@ impl SkillService for SkillServiceImpl {
         let page = self
             .engine
             .list_skills(page_size(r.page_size)?, opt(&r.page_token))
-            .await
-            .map_err(status_of)?;
+            .await?;
         Ok(Response::new(pb::ListSkillsResponse {
             skills: page
                 .items
@@ -176,10 +179,7 @@ impl SkillService for SkillServiceImpl {
         request: Request<pb::DeleteSkillRequest>,
     ) -> Result<Response<pb::DeleteSkillResponse>, Status> {
         let r = request.into_inner();
-        self.engine
-            .delete_skill(&r.name, opt(&r.etag))
-            .await
-            .map_err(status_of)?;
+        self.engine.delete_skill(&r.name, opt(&r.etag)).await?;
         Ok(Response::new(pb::DeleteSkillResponse {}))
     }
 
@@ -202,11 +202,9 @@ impl SkillService for SkillServiceImpl {
         let mut up = self
             .engine
             .begin_upload(&skill, opt(&first.etag).map(str::to_string), first.replace)
-            .await
-            .map_err(status_of)?;
+            .await?;
         if let Some(c) = first.chunk {
-            up.push(convert::chunk_from_pb(c).map_err(status_of)?)
-                .map_err(status_of)?;
+            up.push(convert::chunk_from_pb(c)?)?;
         }
         while let Some(m) = stream
             .message()
@@ -221,11 +219,10 @@ impl SkillService for SkillServiceImpl {
                 )));
             }
             if let Some(c) = m.chunk {
-                up.push(convert::chunk_from_pb(c).map_err(status_of)?)
-                    .map_err(status_of)?;
+                up.push(convert::chunk_from_pb(c)?)?;
             }
         }
-        let out = up.commit().await.map_err(status_of)?;
+        let out = up.commit().await?;
         Ok(Response::new(convert::upload_to_pb(&out)))
     }
 
@@ -237,8 +234,8 @@ impl SkillService for SkillServiceImpl {
     ) -> Result<Response<Self::TrainSkillStream>, Status> {
         let cancel = CancelToken::with_timeout(grpc_timeout(request.metadata()));
         let r = request.into_inner();
-        let options = convert::train_options_from_pb(r.config.as_ref()).map_err(status_of)?;
-        let config = convert::train_config_from_pb(r.config).map_err(status_of)?;
+        let options = convert::train_options_from_pb(r.config.as_ref())?;
+        let config = convert::train_config_from_pb(r.config)?;
         let (tx, mut rx) = mpsc::channel::<Result<pb::TrainSkillResponse, Status>>(64);
         // The client going away drops `rx`: cancel the training. The watcher
         // holds a sender, so it is aborted once the final message is queued;
@@ -273,7 +270,7 @@ impl SkillService for SkillServiceImpl {
                         convert::skill_to_pb(&o.record, true),
                     )),
                 });
-                let _ = tx.send(last.map_err(status_of)).await;
+                let _ = tx.send(last.map_err(Status::from)).await;
                 // Drop every sender so the stream ends after the final skill.
                 watcher.abort();
                 drop(tx);
@@ -296,8 +293,8 @@ impl SkillService for SkillServiceImpl {
         &self,
         request: Request<pb::ReproduceRequest>,
     ) -> Result<Response<pb::ReproduceResponse>, Status> {
-        let req = convert::reproduce_from_pb(request.into_inner()).map_err(status_of)?;
-        let out = self.engine.reproduce(req).await.map_err(status_of)?;
+        let req = convert::reproduce_from_pb(request.into_inner())?;
+        let out = self.engine.reproduce(req).await?;
         Ok(Response::new(convert::reproduction_to_pb(&out)))
     }
 
@@ -332,7 +329,7 @@ impl SkillService for SkillServiceImpl {
                 ));
             }
         };
-        let open = convert::track_open_from_pb(open).map_err(status_of)?;
+        let open = convert::track_open_from_pb(open)?;
         let updates = futures::StreamExt::map(
             futures::StreamExt::enumerate(inbound),
             move |(i, m)| match m {
@@ -340,14 +337,11 @@ impl SkillService for SkillServiceImpl {
                 Err(s) => Err(track_inbound_error(s, limit)),
             },
         );
-        let rx = self
-            .engine
-            .track(open, received, Box::pin(updates))
-            .await
-            .map_err(status_of)?;
+        let rx = self.engine.track(open, received, Box::pin(updates)).await?;
         let answers =
             futures::StreamExt::map(tokio_stream::wrappers::ReceiverStream::new(rx), |r| {
-                r.map(|x| convert::track_reply_to_pb(&x)).map_err(status_of)
+                r.map(|x| convert::track_reply_to_pb(&x))
+                    .map_err(Status::from)
             });
         Ok(Response::new(Box::pin(answers)))
     }
@@ -357,11 +351,7 @@ impl SkillService for SkillServiceImpl {
         request: Request<pb::ListDemonstrationsRequest>,
     ) -> Result<Response<pb::ListDemonstrationsResponse>, Status> {
         let r = request.into_inner();
-        let l = self
-            .engine
-            .list_demonstrations(&r.name, r.revision)
-            .await
-            .map_err(status_of)?;
+        let l = self.engine.list_demonstrations(&r.name, r.revision).await?;
         Ok(Response::new(convert::listing_to_pb(&l)))
     }
 
@@ -373,8 +363,7 @@ impl SkillService for SkillServiceImpl {
         let out = self
             .engine
             .delete_demonstrations(&r.name, &r.ids, opt(&r.etag))
-            .await
-            .map_err(status_of)?;
+            .await?;
         Ok(Response::new(pb::DeleteDemonstrationsResponse {
             skill: Some(convert::skill_to_pb(&out.record, true)),
             deleted_ids: out.deleted,
@@ -389,8 +378,7 @@ impl SkillService for SkillServiceImpl {
         let page = self
             .engine
             .list_revisions(&r.name, page_size(r.page_size)?, opt(&r.page_token))
-            .await
-            .map_err(status_of)?;
+            .await?;
         Ok(Response::new(pb::ListSkillRevisionsResponse {
             revisions: page
                 .items
@@ -409,8 +397,7 @@ impl SkillService for SkillServiceImpl {
         let rec = self
             .engine
             .rollback(&r.name, r.revision, opt(&r.etag))
-            .await
-            .map_err(status_of)?;
+            .await?;
         Ok(Response::new(pb::RollbackSkillResponse {
             skill: Some(convert::skill_to_pb(&rec, true)),
         }))
@@ -424,8 +411,7 @@ impl SkillService for SkillServiceImpl {
         let rec = self
             .engine
             .set_alias(&r.name, &r.alias, r.revision, opt(&r.etag))
-            .await
-            .map_err(status_of)?;
+            .await?;
         Ok(Response::new(pb::SetSkillAliasResponse {
             skill: Some(convert::skill_to_pb(&rec, true)),
         }))
