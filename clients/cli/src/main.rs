@@ -453,7 +453,9 @@ async fn run(cli: Cli) -> Result<Exit> {
                     } else {
                         out!(
                             "created {} (dimension {}, revision {})",
-                            s.name, s.dimension, s.revision
+                            s.name,
+                            s.dimension,
+                            s.revision
                         );
                     }
                 }
@@ -466,7 +468,10 @@ async fn run(cli: Cli) -> Result<Exit> {
                     } else {
                         out!(
                             "{:<40} {:>3} {:>9} {:>10}",
-                            "NAME", "DIM", "REVISION", "STATE"
+                            "NAME",
+                            "DIM",
+                            "REVISION",
+                            "STATE"
                         );
                         for s in &skills {
                             out!(
@@ -499,7 +504,9 @@ async fn run(cli: Cli) -> Result<Exit> {
                         for d in &s.demonstrations {
                             out!(
                                 "  demo {:<24} {:>6} samples {:>8.3} s",
-                                d.id, d.samples, d.duration
+                                d.id,
+                                d.samples,
+                                d.duration
                             );
                         }
                         if let Some(r) = &s.training_report {

@@ -144,7 +144,11 @@ macro_rules! dim_geometry {
                 if let Some((c, r)) = self.ball() {
                     let w = p - c;
                     let d = w.norm();
-                    return if d > 1e-15 { (d - r, w / d) } else { (-r, V3::x()) };
+                    return if d > 1e-15 {
+                        (d - r, w / d)
+                    } else {
+                        (-r, V3::x())
+                    };
                 }
                 self.signed_point_parry(p)
             }

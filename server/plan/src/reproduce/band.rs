@@ -199,7 +199,9 @@ pub(crate) mod tests {
     fn solve_v3_solves_each_axis() {
         let n = 17;
         let h = BandCholesky::new(band_from_dense(&beam(n, 3.0))).unwrap();
-        let b: Vec<V3> = (0..n).map(|i| V3::new(i as f64, (i as f64).sin(), -1.0)).collect();
+        let b: Vec<V3> = (0..n)
+            .map(|i| V3::new(i as f64, (i as f64).sin(), -1.0))
+            .collect();
         let mut x = b.clone();
         h.solve_v3(&mut x);
         for axis in 0..3 {

@@ -136,7 +136,8 @@ impl DualQp {
             self.h.unit_columns(chunk, &mut self.scratch);
             for (c, &p) in chunk.iter().enumerate() {
                 let s = self.cols.len() / n;
-                self.cols.extend((0..n).map(|i| self.scratch[i * LANES + c]));
+                self.cols
+                    .extend((0..n).map(|i| self.scratch[i * LANES + c]));
                 self.slot[p] = s;
             }
         }
@@ -523,8 +524,8 @@ impl DualQp {
 
 #[cfg(test)]
 mod tests {
-    use super::*;
     use super::super::band::tests::{band_from_dense, beam};
+    use super::*;
     use proptest::prelude::*;
 
     proptest! {
