@@ -35,6 +35,9 @@ pub struct Figure {
     pub ellipses: Vec<Ellipse>,
     /// Indices of adjusted components (drawn highlighted).
     pub adjusted: Vec<usize>,
+    /// Where each adjusted component's centre moved to (x-y), when the
+    /// answer says: the ellipse is drawn there, its original dashed.
+    pub moved: Vec<(usize, P2)>,
     /// Reference (no obstacles).
     pub reference: Vec<P2>,
     /// Reproduction.
@@ -121,6 +124,13 @@ impl Figure {
             f.reference = r.reference.iter().map(|w| xy(&w.position)).collect();
             f.trajectory = r.trajectory.iter().map(|w| xy(&w.position)).collect();
             f.adjusted = r.verification.adjusted_components.clone();
+            f.moved = f
+                .adjusted
+                .iter()
+                .zip(&r.verification.adjusted_means)
+                .filter(|(_, m)| !m.is_empty())
+                .map(|(&i, m)| (i, xy(m)))
+                .collect();
             f.success = Some(r.verification.success);
         }
         f
@@ -182,6 +192,9 @@ impl Figure {
         self.executed.iter().for_each(|&p| add(p, 0.0));
         for e in &self.ellipses {
             add(e.center, e.axes[0]);
+        }
+        for (i, c) in &self.moved {
+            add(*c, self.ellipses.get(*i).map_or(0.0, |e| e.axes[0]));
         }
         for o in self.obstacles.iter().chain(&self.ghosts) {
             match &o.shape {
@@ -381,21 +394,40 @@ impl Figure {
                 xml(&ob.id)
             );
         }
-        // Ellipses.
+        // Ellipses: an adjusted component where it moved to, its original
+        // as a dashed outline joined to it.
         for (i, e) in self.ellipses.iter().enumerate() {
-            let (x, y) = px(e.center);
             let adj = self.adjusted.contains(&i);
+            let moved = self.moved.iter().find(|(k, _)| *k == i).map(|(_, c)| *c);
             let (fill, stroke) = if adj {
                 ("#ff7f0e", "#c05000")
             } else {
                 ("#1f77b4", "#1f4f84")
             };
-            let _ = writeln!(
-                o,
-                r#"<ellipse cx="{x:.2}" cy="{y:.2}" rx="{:.2}" ry="{:.2}" transform="rotate({:.3} {x:.2} {y:.2})" fill="{fill}" fill-opacity="0.18" stroke="{stroke}" stroke-width="1.2"/>"#,
+            let (rx, ry, rot) = (
                 (e.axes[0] * s).max(0.5),
                 (e.axes[1] * s).max(0.5),
-                -e.angle.to_degrees()
+                -e.angle.to_degrees(),
+            );
+            let (x0, y0) = px(e.center);
+            let (x, y) = match moved {
+                Some(c) => {
+                    let (x, y) = px(c);
+                    let _ = writeln!(
+                        o,
+                        r#"<ellipse cx="{x0:.2}" cy="{y0:.2}" rx="{rx:.2}" ry="{ry:.2}" transform="rotate({rot:.3} {x0:.2} {y0:.2})" fill="none" stroke="{stroke}" stroke-opacity="0.6" stroke-width="1" stroke-dasharray="3 3"/>"#
+                    );
+                    let _ = writeln!(
+                        o,
+                        r#"<line x1="{x0:.2}" y1="{y0:.2}" x2="{x:.2}" y2="{y:.2}" stroke="{stroke}" stroke-opacity="0.6" stroke-width="1"/>"#
+                    );
+                    (x, y)
+                }
+                None => (x0, y0),
+            };
+            let _ = writeln!(
+                o,
+                r#"<ellipse cx="{x:.2}" cy="{y:.2}" rx="{rx:.2}" ry="{ry:.2}" transform="rotate({rot:.3} {x:.2} {y:.2})" fill="{fill}" fill-opacity="0.18" stroke="{stroke}" stroke-width="1.2"/>"#
             );
             let _ = writeln!(
                 o,
@@ -474,7 +506,15 @@ impl Figure {
         let mut legend: Vec<(&str, &str, &str)> = vec![
             ("#7f7f7f", "1", "demonstrations"),
             ("#1f77b4", "0.5", &conf),
-            ("#ff7f0e", "0.5", "adjusted components"),
+            (
+                "#ff7f0e",
+                "0.5",
+                if self.moved.is_empty() {
+                    "adjusted components"
+                } else {
+                    "adjusted components (moved; dashed: before)"
+                },
+            ),
             ("#000", "1", "reference (no obstacles)"),
             (
                 "#2ca02c",
@@ -671,6 +711,41 @@ mod tests {
     fn hull_of_square_with_inner_point() {
         let h = convex_hull(&[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.5, 0.5]]);
         assert_eq!(h.len(), 4);
+    }
+
+    #[test]
+    fn a_moved_component_is_drawn_where_it_moved_with_its_original_dashed() {
+        let e = |c: P2| Ellipse {
+            center: c,
+            axes: [0.01, 0.005],
+            angle: 0.0,
+        };
+        let f = Figure {
+            ellipses: vec![e([0.0, 0.0]), e([0.05, 0.05])],
+            adjusted: vec![1],
+            moved: vec![(1, [0.05, 0.08])],
+            trajectory: vec![[0.0, 0.0], [0.1, 0.1]],
+            confidence: 2.0,
+            ..Default::default()
+        };
+        let svg = f.to_svg();
+        let dashed: Vec<&str> = svg
+            .lines()
+            .filter(|l| l.starts_with("<ellipse") && l.contains("stroke-dasharray"))
+            .collect();
+        assert_eq!(dashed.len(), 1, "one original outline");
+        let filled: Vec<&str> = svg
+            .lines()
+            .filter(|l| l.starts_with("<ellipse") && l.contains("#ff7f0e"))
+            .collect();
+        assert_eq!(filled.len(), 1);
+        // the filled one is 3 cm above its dashed original (y grows down)
+        let cy = |l: &str| -> f64 {
+            let a = l.find("cy=\"").unwrap() + 4;
+            l[a..].split('"').next().unwrap().parse().unwrap()
+        };
+        assert!(cy(filled[0]) < cy(dashed[0]) - 1.0);
+        assert!(svg.contains("moved; dashed: before"));
     }
 
     #[test]

@@ -185,6 +185,7 @@ pub fn verify_executed(
         max_deviation: max_dev,
         rms_deviation: (sum2 / executed.len() as f64).sqrt(),
         adjusted_components: vec![],
+        adjusted_means: vec![],
         reason: (!success).then(|| reasons.join("; ")),
         clearances,
         max_turn: sm.max_turn,

@@ -98,6 +98,7 @@ pub fn reproduction_json(r: &Reproduction, train_s: f64, reproduce_s: f64) -> Va
             "max_deviation": v.max_deviation,
             "rms_deviation": v.rms_deviation,
             "adjusted_components": v.adjusted_components,
+            "adjusted_means": v.adjusted_means,
             "reason": v.reason.clone().unwrap_or_default(),
             "clearances": v.clearances.iter().map(|c| json!({"obstacle_id": c.obstacle_id, "clearance": finite(c.clearance)})).collect::<Vec<_>>(),
             "max_turn": v.max_turn,

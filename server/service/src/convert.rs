@@ -759,6 +759,7 @@ fn verification_to_pb(v: &lfd_plan::Verification) -> pb::Verification {
         max_deviation: v.max_deviation,
         rms_deviation: v.rms_deviation,
         adjusted_components: v.adjusted_components.iter().map(|&i| i as i32).collect(),
+        adjusted_means: v.adjusted_means.iter().flatten().copied().collect(),
         reason: v.reason.clone().unwrap_or_default(),
         clearances: clearances_to_pb(&v.clearances),
         arm_min_clearance: None,

@@ -47,6 +47,10 @@ pub struct Verification {
     pub rms_deviation: f64,
     /// Components moved.
     pub adjusted_components: Vec<usize>,
+    /// Spatial mean of each moved component after the adjustment
+    /// (μ_i + Δμ_i, sec. 4.3), in the order of `adjusted_components`.
+    #[serde(default)]
+    pub adjusted_means: Vec<Vec<f64>>,
     /// Why it failed (None on success).
     pub reason: Option<String>,
     /// Per-obstacle clearances.

@@ -76,10 +76,20 @@ pub fn reproduce_with(
     tuning: &Tuning,
 ) -> Result<Reproduction, PlanError> {
     let p = prepare(model, params, tuning)?;
+    let dim = p.ctx.dim;
+    let mut adjusted_means = vec![];
     let (traj, adjusted, goal_error) = match params.method {
         Method::None => (p.reference.clone(), vec![], 0.0),
         Method::Adaptive => {
             let out = adaptive::adaptive_best(&p);
+            adjusted_means = out
+                .moved
+                .iter()
+                .map(|&i| {
+                    let mu = &model.gmm.components()[i].mean;
+                    (0..dim).map(|d| mu[d + 1] + out.dmu[i][d]).collect()
+                })
+                .collect();
             (out.path, out.moved, 0.0)
         }
         Method::ClassicApf => {
@@ -102,6 +112,7 @@ pub fn reproduce_with(
         goal_error,
         adjusted,
     );
+    verification.adjusted_means = adjusted_means;
     // the demonstrated timing, stretched locally where the path is longer
     let times = timing::time_stamps(&traj, &p.reference, &p.phases, model.duration);
     let ref_times: Vec<f64> = p.phases.iter().map(|s| s * model.duration).collect();
@@ -114,7 +125,6 @@ pub fn reproduce_with(
     } else {
         1.0
     };
-    let dim = p.ctx.dim;
     let wp = |path: &[V3], t: &[f64]| -> Vec<Waypoint> {
         let (v, a) = timing::spline_derivatives(t, path);
         path.iter()

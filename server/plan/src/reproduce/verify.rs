@@ -136,6 +136,7 @@ pub(crate) fn verify(
         max_deviation: max_dev,
         rms_deviation: (sum2 / n as f64).sqrt(),
         adjusted_components: adjusted,
+        adjusted_means: vec![],
         reason: if success {
             None
         } else {

@@ -540,6 +540,7 @@ impl Tracker {
                 max_deviation: max_dev,
                 rms_deviation: (sum2 / n as f64).sqrt(),
                 adjusted_components: vec![],
+                adjusted_means: vec![],
                 reason: if success {
                     None
                 } else {
