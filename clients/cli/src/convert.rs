@@ -82,7 +82,11 @@ pub fn verification_to_domain(v: &pb::Verification) -> Verification {
         max_deviation: v.max_deviation,
         rms_deviation: v.rms_deviation,
         adjusted_components: v.adjusted_components.iter().map(|&i| i as usize).collect(),
-        adjusted_means: match v.adjusted_means.len().checked_div(v.adjusted_components.len()) {
+        adjusted_means: match v
+            .adjusted_means
+            .len()
+            .checked_div(v.adjusted_components.len())
+        {
             Some(d) if d > 0 => v.adjusted_means.chunks(d).map(<[f64]>::to_vec).collect(),
             _ => vec![],
         },

@@ -143,6 +143,18 @@ fn unaffected_components_are_bit_identical() {
         assert_eq!(a.weight.to_bits(), b.weight.to_bits());
         assert_eq!(a.mean[0].to_bits(), b.mean[0].to_bits());
     }
+    // the answer names the same components and their moved spatial means
+    let v = reproduce(&m, &p).unwrap().verification;
+    assert_eq!(v.adjusted_components, moved);
+    assert_eq!(v.adjusted_means.len(), moved.len());
+    for (&i, mu) in moved.iter().zip(&v.adjusted_means) {
+        assert_eq!(mu.len(), 2);
+        for d in 0..2 {
+            assert_eq!(mu[d].to_bits(), g.components()[i].mean[d + 1].to_bits());
+        }
+    }
+    let none = reproduce(&m, &params(p.obstacles.clone(), Method::ClassicApf)).unwrap();
+    assert!(none.verification.adjusted_means.is_empty());
 }
 
 #[test]
