@@ -6,12 +6,7 @@ use lfd_scenario::Scenario;
 fn bench(c: &mut Criterion) {
     let text = include_str!("../../scenario/tests/data/paper-sweep.json");
     let s = Scenario::parse("paper-sweep.json", text).expect("scenario");
-    let model = lfd_learn::train(
-        &s.demonstrations().expect("demos"),
-        &s.train_config(),
-        &mut |_| {},
-    )
-    .expect("train");
+    let model = s.train().unwrap_or_else(|e| panic!("{e}"));
     for m in [Method::Adaptive, Method::ClassicApf, Method::None] {
         let p = s.reproduce_params(m);
         c.bench_function(&format!("reproduce/{m:?}/3-obstacles/200-steps"), |b| {

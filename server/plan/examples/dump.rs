@@ -7,12 +7,7 @@ fn main() {
     let path = std::env::args().nth(1).expect("usage: dump FILE.json");
     let text = std::fs::read_to_string(&path).expect("read");
     let s = Scenario::parse(&path, &text).unwrap_or_else(|e| panic!("{e}"));
-    let model = lfd_learn::train(
-        &s.demonstrations().expect("demos"),
-        &s.train_config(),
-        &mut |_| {},
-    )
-    .expect("train");
+    let model = s.train().unwrap_or_else(|e| panic!("{e}"));
     let mut out = serde_json::Map::new();
     let mut tuning = serde_json::to_value(lfd_plan::Tuning::default()).expect("json");
     if let Ok(t) = std::env::var("LFD_TUNE") {

@@ -11,12 +11,7 @@ fn main() {
     let n: usize = args.next().map_or(1000, |a| a.parse().expect("N"));
     let text = std::fs::read_to_string(&path).expect("read");
     let s = Scenario::parse(&path, &text).unwrap_or_else(|e| panic!("{e}"));
-    let model = lfd_learn::train(
-        &s.demonstrations().expect("demos"),
-        &s.train_config(),
-        &mut |_| {},
-    )
-    .expect("train");
+    let model = s.train().unwrap_or_else(|e| panic!("{e}"));
     let p = s.reproduce_params(Method::Adaptive);
     let t0 = std::time::Instant::now();
     let mut ok = 0;

@@ -28,12 +28,7 @@ fn main() {
         .unwrap_or(200);
     let s = Scenario::parse(&path, &std::fs::read_to_string(&path).expect("read"))
         .unwrap_or_else(|e| panic!("{e}"));
-    let model = lfd_learn::train(
-        &s.demonstrations().expect("demos"),
-        &s.train_config(),
-        &mut |_| {},
-    )
-    .expect("train");
+    let model = s.train().unwrap_or_else(|e| panic!("{e}"));
     let dim = s.dimension;
     let base = lfd_plan::reproduce(&model, &s.reproduce_params(Method::None)).expect("reference");
     let mut rng = Lcg(7);

@@ -18,7 +18,7 @@ use crate::ScenarioError;
 use crate::json::{P, kind, short};
 use crate::motion::{Motion, translated};
 use crate::obstacles::parse_obstacles_value;
-use lfd_learn::{ComponentChoice, Criterion, Demonstration, TrainConfig};
+use lfd_learn::{ComponentChoice, Criterion, Demonstration, TrainConfig, TrainedModel};
 use lfd_plan::{Method, Obstacle, ReproduceParams};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
@@ -346,6 +346,17 @@ impl Scenario {
             seed: self.seed,
             ..TrainConfig::default()
         }
+    }
+
+    /// Trains the scenario's skill in-process: its demonstrations with its
+    /// [`Scenario::train_config`].
+    pub fn train(&self) -> Result<TrainedModel, ScenarioError> {
+        lfd_learn::train(&self.demonstrations()?, &self.train_config(), &mut |_| {}).map_err(
+            |source| ScenarioError::Train {
+                file: self.file.clone(),
+                source,
+            },
+        )
     }
 
     /// Whether any obstacle moves.

@@ -20,15 +20,8 @@ pub struct ScenarioOutcome {
 
 /// Trains the scenario's skill in-process and reproduces it with `method`.
 pub fn run_scenario(scenario: &Scenario, method: Method) -> Result<ScenarioOutcome, ScenarioError> {
-    let demos = scenario.demonstrations()?;
     let t0 = std::time::Instant::now();
-    let model =
-        lfd_learn::train(&demos, &scenario.train_config(), &mut |_| {}).map_err(|source| {
-            ScenarioError::Train {
-                file: scenario.file.clone(),
-                source,
-            }
-        })?;
+    let model = scenario.train()?;
     let train_s = t0.elapsed().as_secs_f64();
     let (reproduction, reproduce_s) = reproduce_timed(&model, scenario, method)?;
     Ok(ScenarioOutcome {
