@@ -349,6 +349,17 @@ fn joints_in_driver_order(jt: &pb::JointTrajectory) -> Result<Vec<Vec<f64>>, Str
         .collect()
 }
 
+/// The joint-space planning settings of the command line.
+fn plan_settings(args: &Args) -> plan::PlanSettings {
+    plan::PlanSettings {
+        speed_ratio: args.speed_ratio,
+        accel_per_velocity: args.accel_ratio,
+        jerk_per_acceleration: args.jerk_ratio,
+        free_yaw: args.free_yaw,
+        ..Default::default()
+    }
+}
+
 fn load_chain(args: &Args) -> anyhow::Result<Chain> {
     let chain = match &args.urdf {
         Some(p) => {
@@ -387,13 +398,7 @@ async fn run(args: &Args) -> anyhow::Result<()> {
     let rep = reproduce(args).await?;
     let cartesian = plan::to_base_frame(&rep.positions, rep.table).map_err(|e| anyhow!(e))?;
     let yaw = rep.table.map(|t| t.yaw).unwrap_or(0.0);
-    let settings = plan::PlanSettings {
-        speed_ratio: args.speed_ratio,
-        accel_per_velocity: args.accel_ratio,
-        jerk_per_acceleration: args.jerk_ratio,
-        free_yaw: args.free_yaw,
-        ..Default::default()
-    };
+    let settings = plan_settings(args);
     if args.dry_run {
         let current = match args.from_joints.len() {
             0 => None,
@@ -546,13 +551,7 @@ async fn track_live(args: &Args, chain: Chain, topic: &str) -> anyhow::Result<()
     )
     .await
     .map_err(|e| anyhow!(e))?;
-    let settings = plan::PlanSettings {
-        speed_ratio: args.speed_ratio,
-        accel_per_velocity: args.accel_ratio,
-        jerk_per_acceleration: args.jerk_ratio,
-        free_yaw: args.free_yaw,
-        ..Default::default()
-    };
+    let settings = plan_settings(args);
     let start = tracking.start;
     let report = ros::execute(
         &master,
