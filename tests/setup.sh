@@ -20,6 +20,9 @@ APT=(
   cmake make g++ pkg-config libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc
   # web inspector end-to-end test: headless Chromium driven through chromedriver
   chromium chromium-driver
+  # coverage-guided fuzzing (fuzz/run.sh): libfuzzer-sys compiles libFuzzer with the C++
+  # compiler; run.sh installs cargo-fuzz itself (stable toolchain, RUSTC_BOOTSTRAP=1)
+  g++
 )
 missing=()
 for p in "${APT[@]}"; do

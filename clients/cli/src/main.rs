@@ -12,7 +12,6 @@
 
 mod bench;
 mod convert;
-mod demo_csv;
 mod exit;
 mod inproc;
 mod moving;
@@ -527,7 +526,7 @@ async fn run(cli: Cli) -> Result<Exit> {
         Cmd::Demo(DemoCmd::Upload { name, files }) => {
             let demos = files
                 .iter()
-                .map(|f| demo_csv::read(f))
+                .map(|f| lfd_demo_csv::read(f))
                 .collect::<Result<Vec<_>>>()?;
             let mut client = rpc::connect(&url()).await?;
             let r = rpc::upload(&mut client, &ui, &name, &demos).await?;

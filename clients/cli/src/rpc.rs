@@ -2,9 +2,9 @@
 //! progress display. Every command that talks to a server goes through here,
 //! including `scenario run` in-process (which starts a server on 127.0.0.1:0).
 use crate::convert::{criterion_name, resource_name};
-use crate::demo_csv::{DemoFile, Space};
 use crate::ui::Ui;
 use anyhow::{Context, Result};
+use lfd_demo_csv::{DemoFile, Space};
 use lfd_proto::v1 as pb;
 use pb::skill_service_client::SkillServiceClient;
 use tonic::transport::{Channel, Endpoint};

@@ -2,11 +2,11 @@
 //! `lfd_scenario`'s), the `scenario run` pipeline over the RPCs, and `eval`.
 use crate::MethodArg;
 use crate::convert::{obstacle_to_pb, response_to_domain};
-use crate::demo_csv::{DemoFile, Space};
 use crate::moving::{self, ClosedLoop};
 use crate::rpc::{self, Client, KChoice};
 use crate::ui::Ui;
 use anyhow::{Context, Result};
+use lfd_demo_csv::{DemoFile, Space};
 use lfd_plan::{Obstacle, Reproduction};
 use lfd_proto::v1 as pb;
 pub use lfd_scenario::{Scenario, TrainSpec};
