@@ -13,10 +13,13 @@ cd "$(dirname "$0")/.."
 secs="${1:-30}"
 CARGO_FUZZ_VERSION=0.13.2
 export RUSTC_BOOTSTRAP=1
-# The code under test forbids `unsafe`, so the checks are panics and the
-# invariants; AddressSanitizer (FUZZ_SANITIZER=address) adds little to them
-# and doubles the build and run times.
+# The project's crates forbid `unsafe`: what the targets look for are panics
+# and broken invariants, so AddressSanitizer is off by default (it slows the
+# cold build and every execution); FUZZ_SANITIZER=address turns it on.
 sanitizer="${FUZZ_SANITIZER:-none}"
+# Panics keep their backtraces; the errors (anyhow) of refused inputs do not
+# capture one each.
+export RUST_LIB_BACKTRACE=0
 
 if ! cargo fuzz --version 2>/dev/null | grep -qF "$CARGO_FUZZ_VERSION"; then
   echo "fuzz: installing cargo-fuzz $CARGO_FUZZ_VERSION"
@@ -37,7 +40,7 @@ for t in $targets; do
       -max_total_time="$secs" -rss_limit_mb=2048 -timeout=10 -print_final_stats=1 \
       >"$log" 2>&1; then
     # The figures of the run: executions, coverage, corpus.
-    grep -E '^#[0-9]+ +DONE|^Done [0-9]+ runs' "$log" | sed "s/^/fuzz: $t: /"
+    grep -aE '^#[0-9]+[[:space:]]+DONE|^Done [0-9]+ runs' "$log" | sed "s/^/fuzz: $t: /"
   else
     echo "fuzz: $t FAILED; the end of its log:"
     tail -n 60 "$log"
