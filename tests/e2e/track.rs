@@ -3,7 +3,7 @@
 //! executed motion keeps the margin from the disc where it is at each
 //! instant), coalescing of a burst of updates, and the errors of a bad
 //! stream.
-use crate::common::{Client, InProc, scenario, trained_skill};
+use crate::common::{Client, InProc, Spawned, connect, scenario, trained_skill};
 use lfd_proto::v1 as pb;
 use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
@@ -278,4 +278,35 @@ async fn track_coalesces_a_burst_and_refuses_bad_streams() {
     let e = answers.message().await.unwrap_err();
     assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
     assert!(e.message().contains("non-decreasing"), "{}", e.message());
+}
+
+/// `--max-track-streams 1`: a second stream is refused with
+/// RESOURCE_EXHAUSTED while the first is open, and accepted once it ended.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn open_track_streams_are_bounded() {
+    let dir = tempfile::tempdir().unwrap();
+    let srv = Spawned::start(
+        &dir.path().join("skills.redb"),
+        &["--max-track-streams", "1"],
+    );
+    let mut c = connect(&srv.url()).await;
+    let sc = scenario("sweep-0.json");
+    let skill = trained_skill(&mut c, "track-e2e-bound", &sc).await;
+
+    let (tx, mut answers) = stream(&mut c, open(&skill.name)).await.expect("open");
+    answers.message().await.unwrap().expect("first answer");
+    let e = stream(&mut c, open(&skill.name)).await.unwrap_err();
+    assert_eq!(e.code(), Code::ResourceExhausted, "{e:?}");
+    assert!(
+        e.message().contains("Track streams are open"),
+        "{}",
+        e.message()
+    );
+
+    drop(tx);
+    while answers.message().await.unwrap().is_some() {}
+    let (_tx, mut answers) = stream(&mut c, open(&skill.name))
+        .await
+        .expect("a stream after the first ended");
+    answers.message().await.unwrap().expect("first answer");
 }

@@ -40,6 +40,9 @@ struct Cli {
     /// Most trainings running at once (0 = number of CPUs).
     #[arg(long, env = "LFD_MAX_CONCURRENT_TRAINING", default_value_t = 0)]
     max_concurrent_training: usize,
+    /// Most Track streams open at once (each has its own planning thread).
+    #[arg(long, env = "LFD_MAX_TRACK_STREAMS", default_value_t = 256)]
+    max_track_streams: usize,
     /// Seconds between store pings of the health service.
     #[arg(long, env = "LFD_HEALTH_INTERVAL", default_value_t = 5.0)]
     health_interval: f64,
@@ -187,6 +190,7 @@ async fn run(cli: Cli) -> ExitCode {
         max_message_bytes: cli.max_message_bytes,
         max_upload_samples: cli.max_upload_samples,
         max_skill_samples: cli.max_skill_samples,
+        max_track_streams: cli.max_track_streams,
         ..Limits::default()
     };
     if cli.max_concurrent_training > 0 {

@@ -51,6 +51,8 @@ pub(crate) struct Inner {
     pub(crate) train_slots: Arc<Semaphore>,
     pub(crate) plan_slots: Arc<Semaphore>,
     pub(crate) cache: ModelCache,
+    /// Track streams open now (bounded by `limits.max_track_streams`).
+    pub(crate) track_streams: Arc<std::sync::atomic::AtomicUsize>,
     /// Training and reproduction metrics (None = not recorded).
     pub(crate) metrics: Option<Arc<crate::metrics::Metrics>>,
 }
@@ -90,6 +92,7 @@ impl Engine {
                 train_slots: Arc::new(Semaphore::new(train)),
                 plan_slots: Arc::new(Semaphore::new(plan)),
                 cache: Mutex::new(HashMap::new()),
+                track_streams: Arc::default(),
                 metrics,
             }),
         }

@@ -25,6 +25,10 @@ pub struct Limits {
     pub max_concurrent_reproduce: usize,
     /// Models kept in the reproduce cache (default 256).
     pub model_cache_entries: usize,
+    /// Most Track streams open at once (default 256). Each has its own
+    /// planning thread; a stream beyond the bound is refused with
+    /// `RESOURCE_EXHAUSTED` when it opens.
+    pub max_track_streams: usize,
 }
 
 impl Default for Limits {
@@ -42,6 +46,7 @@ impl Default for Limits {
             max_concurrent_training: cpus,
             max_concurrent_reproduce: 2 * cpus,
             model_cache_entries: 256,
+            max_track_streams: 256,
         }
     }
 }
