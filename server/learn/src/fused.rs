@@ -26,6 +26,17 @@ pub(crate) const BLOCK: usize = 128;
 /// Interleaved partial sums of the statistics.
 const LANES: usize = 2;
 
+/// [`Fused::pass`] as an operation that pulp compiles per instruction set.
+struct Pass<'a, const D: usize>(&'a mut Fused<D>);
+
+impl<const D: usize> pulp::WithSimd for Pass<'_, D> {
+    type Output = f64;
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> f64 {
+        self.0.pass_body()
+    }
+}
+
 /// Per-component constants of one pass.
 #[derive(Debug, Clone, Copy)]
 struct Comp<const D: usize> {
@@ -151,7 +162,16 @@ impl<const D: usize> Fused<D> {
 
     /// One fused E + M-statistics pass with the constants of the last
     /// [`Fused::prepare`]; returns the total log-likelihood.
+    ///
+    /// The body is compiled once more with the CPU's wider vector
+    /// instructions (AVX2 and FMA on x86-64, chosen at run time), so the
+    /// loops below vectorise four samples wide where the CPU allows it.
     pub(crate) fn pass(&mut self) -> f64 {
+        pulp::Arch::new().dispatch(Pass(self))
+    }
+
+    #[inline(always)]
+    fn pass_body(&mut self) -> f64 {
         let (n, n_pad, k) = (self.n, self.n_pad, self.comps.len());
         self.stats.iter_mut().for_each(|s| *s = Stats::ZERO);
         let mut mx = [0.0; BLOCK];

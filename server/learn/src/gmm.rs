@@ -295,8 +295,8 @@ pub fn n_parameters(k: usize, d: usize) -> usize {
 /// Validated EM parameters (builder, in the style of linfa's `GmmParams`).
 ///
 /// `GmmParams::new(6)` with its defaults is exactly the `lfd bench` "fit"
-/// benchmark workload: full covariances, ridge 1e-6, k-means++ seeding (then
-/// Lloyd's k-means), stop when the mean log-likelihood per sample gains less
+/// benchmark workload: full covariances, ridge 1e-6, greedy k-means++ seeding
+/// (each sample starts with its nearest seed), stop when the mean log-likelihood per sample gains less
 /// than 1e-3, at most 100 iterations, one restart.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GmmParams {
@@ -313,9 +313,6 @@ pub struct GmmParams {
     /// Seed of every random choice.
     pub seed: u64,
 }
-
-/// Maximum number of Lloyd iterations of the k-means initialisation.
-const KMEANS_MAX_ITER: usize = 50;
 
 impl GmmParams {
     /// Defaults: 100 iterations, tolerance 1e-3, ridge 1e-6, 1 restart, seed 0.
@@ -431,7 +428,7 @@ impl GmmParams {
     }
 
     /// Fits a GMM to `data` (one row per sample) with EM (Eq. 9-13), k-means++
-    /// seeded k-means initialisation, `n_init` restarts (the highest final
+    /// seeding (each sample starts with its nearest seed), `n_init` restarts (the highest final
     /// log-likelihood wins; ties keep the earliest restart).
     /// `on_iter(iteration, mean_log_likelihood)` is called after every EM step
     /// (iterations restart from 1 for each restart).
@@ -811,11 +808,23 @@ fn m_step(
     empty.len()
 }
 
-/// k-means++ seeding followed by Lloyd iterations; returns a hard label per sample.
+/// Greedy k-means++ seeding (Arthur & Vassilvitskii 2007, with the greedy
+/// candidate choice of scikit-learn's `kmeans_plusplus`): the first centre is
+/// a uniformly drawn sample; each further one is the best, by the resulting
+/// sum of squared distances, of `2 + ⌊ln K⌋` candidates drawn with
+/// probability proportional to the squared distance to the nearest centre
+/// so far. Returns each sample's nearest centre (ties to the lowest index).
+///
+/// This is scikit-learn's `init_params="k-means++"` start: there the first
+/// E-step with the seeds' ridge-only covariances assigns every sample to
+/// its nearest seed, which is what these labels do, and EM refines the rest.
+/// No Lloyd iterations: EM itself is the refinement, and on the profiling
+/// workload it reaches a higher likelihood from these labels than from
+/// converged k-means ones (see the README's performance section).
 ///
 /// The data are held as columns and every distance pass runs over all samples
 /// for one centre (`|x_i - c|^2` summed coordinate by coordinate, in order),
-/// so the loops vectorise; ties go to the lowest centre index.
+/// so the loops vectorise.
 fn kmeans_init(x: &[f64], n: usize, d: usize, k: usize, rng: &mut ChaCha8Rng) -> Vec<usize> {
     let cols: Vec<f64> = (0..d)
         .flat_map(|j| (0..n).map(move |i| x[i * d + j]))
@@ -833,73 +842,59 @@ fn kmeans_init(x: &[f64], n: usize, d: usize, k: usize, rng: &mut ChaCha8Rng) ->
             }
         }
     };
-    let mut dist = vec![0.0; n];
+    let trials = 2 + (k as f64).ln().floor() as usize;
     let mut centres = Vec::with_capacity(k * d);
     let first = rng.random_range(0..n);
     centres.extend_from_slice(&x[first * d..(first + 1) * d]);
     let mut closest = vec![0.0; n];
     dist_to(&centres[0..d], &mut closest);
+    let mut dist = vec![0.0; n];
+    let mut best_dist = vec![0.0; n];
+    let mut cumulative = vec![0.0; n];
     for _c in 1..k {
-        let total: f64 = closest.iter().sum();
-        let pick = if total > 0.0 {
-            let target = rng.random::<f64>() * total;
-            let mut acc = 0.0;
-            let mut chosen = None;
-            for (i, &v) in closest.iter().enumerate() {
-                acc += v;
-                if acc > target && v > 0.0 {
-                    chosen = Some(i);
-                    break;
+        let mut acc = 0.0;
+        for (c, &v) in cumulative.iter_mut().zip(&closest) {
+            acc += v;
+            *c = acc;
+        }
+        let total = acc;
+        let mut best: Option<(f64, usize)> = None;
+        for _t in 0..trials {
+            let pick = if total > 0.0 {
+                let target = rng.random::<f64>() * total;
+                // first sample whose cumulative sum passes the target and
+                // that is not already a centre
+                let i = cumulative.partition_point(|&c| c <= target).min(n - 1);
+                if closest[i] > 0.0 {
+                    i
+                } else {
+                    // rounding at the tail: last sample with positive distance
+                    closest.iter().rposition(|&v| v > 0.0).unwrap_or(i)
+                }
+            } else {
+                rng.random_range(0..n)
+            };
+            dist_to(&x[pick * d..(pick + 1) * d], &mut dist);
+            let potential: f64 = dist.iter().zip(&closest).map(|(&a, &b)| a.min(b)).sum();
+            if best.is_none_or(|(p, _)| potential < p) {
+                best = Some((potential, pick));
+                for ((o, &a), &b) in best_dist.iter_mut().zip(&dist).zip(&closest) {
+                    *o = a.min(b);
                 }
             }
-            // Rounding at the tail: last sample with positive distance.
-            chosen.unwrap_or_else(|| closest.iter().rposition(|&v| v > 0.0).unwrap_or(0))
-        } else {
-            rng.random_range(0..n)
-        };
-        let start = centres.len();
+        }
+        let (_, pick) = best.expect("at least two candidates");
         centres.extend_from_slice(&x[pick * d..(pick + 1) * d]);
-        dist_to(&centres[start..start + d], &mut dist);
-        for (c, &v) in closest.iter_mut().zip(&dist) {
-            if v < *c {
-                *c = v;
-            }
-        }
+        closest.copy_from_slice(&best_dist);
     }
-    let mut labels = vec![usize::MAX; n];
-    let mut best = vec![0usize; n];
-    let mut bd = vec![0.0; n];
-    let mut sums = vec![0.0; k * d];
-    let mut counts = vec![0usize; k];
-    for _ in 0..KMEANS_MAX_ITER {
-        bd.iter_mut().for_each(|v| *v = f64::INFINITY);
-        best.iter_mut().for_each(|v| *v = 0);
-        for c in 0..k {
-            dist_to(&centres[c * d..(c + 1) * d], &mut dist);
-            for ((b, l), &v) in bd.iter_mut().zip(best.iter_mut()).zip(&dist) {
-                if v < *b {
-                    *b = v;
-                    *l = c;
-                }
-            }
-        }
-        if labels == best {
-            break;
-        }
-        labels.copy_from_slice(&best);
-        sums.iter_mut().for_each(|v| *v = 0.0);
-        counts.iter_mut().for_each(|v| *v = 0);
-        for i in 0..n {
-            counts[labels[i]] += 1;
-            for j in 0..d {
-                sums[labels[i] * d + j] += x[i * d + j];
-            }
-        }
-        for c in 0..k {
-            if counts[c] > 0 {
-                for j in 0..d {
-                    centres[c * d + j] = sums[c * d + j] / counts[c] as f64;
-                }
+    let mut labels = vec![0usize; n];
+    let mut bd = vec![f64::INFINITY; n];
+    for c in 0..k {
+        dist_to(&centres[c * d..(c + 1) * d], &mut dist);
+        for ((b, l), &v) in bd.iter_mut().zip(labels.iter_mut()).zip(&dist) {
+            if v < *b {
+                *b = v;
+                *l = c;
             }
         }
     }
@@ -908,7 +903,55 @@ fn kmeans_init(x: &[f64], n: usize, d: usize, k: usize, rng: &mut ChaCha8Rng) ->
 
 /// Initial parameters from hard labels (the M-step with one-hot responsibilities).
 /// An empty cluster gets the worst-covered sample, handled by `m_step`.
+///
+/// Computed from the labels directly (one pass for the sums, one for the
+/// scatter about the means), with the same arithmetic as [`m_step`] on
+/// one-hot responsibilities; only when a label is unused does it go through
+/// [`m_step`] itself, for its empty-component rule.
 fn m_step_hard(x: &[f64], n: usize, d: usize, k: usize, labels: &[usize], reg: f64) -> EmState {
+    let mut counts = vec![0usize; k];
+    labels.iter().for_each(|&l| counts[l] += 1);
+    if counts.iter().all(|&c| c > 0) {
+        let mut st = EmState {
+            weights: counts.iter().map(|&c| c as f64 / n as f64).collect(),
+            means: vec![0.0; k * d],
+            covs: vec![0.0; k * d * d],
+        };
+        for (i, &l) in labels.iter().enumerate() {
+            for j in 0..d {
+                st.means[l * d + j] += x[i * d + j];
+            }
+        }
+        for m in 0..k {
+            st.means[m * d..(m + 1) * d]
+                .iter_mut()
+                .for_each(|v| *v /= counts[m] as f64);
+        }
+        let mut diff = vec![0.0; d];
+        for (i, &l) in labels.iter().enumerate() {
+            for j in 0..d {
+                diff[j] = x[i * d + j] - st.means[l * d + j];
+            }
+            let c = &mut st.covs[l * d * d..(l + 1) * d * d];
+            for a in 0..d {
+                for b in 0..=a {
+                    c[a * d + b] += diff[a] * diff[b];
+                }
+            }
+        }
+        for m in 0..k {
+            let c = &mut st.covs[m * d * d..(m + 1) * d * d];
+            for a in 0..d {
+                for b in 0..=a {
+                    let v = c[a * d + b] / counts[m] as f64;
+                    c[a * d + b] = v;
+                    c[b * d + a] = v;
+                }
+                c[a * d + a] += reg;
+            }
+        }
+        return st;
+    }
     let mut resp = vec![0.0; n * k];
     for i in 0..n {
         resp[i * k + labels[i]] = 1.0;
