@@ -6,7 +6,7 @@
 //!   ridge 1e-6, k-means++ seeding, tolerance 1e-3 on the mean
 //!   log-likelihood gain, at most 100 iterations), median wall time.
 //!   Also the EM cost per iteration and per sample-component (from the
-//!   iteration callbacks, so the k-means start is excluded).
+//!   iteration callbacks, so the k-means++ start is excluded).
 //! - `sweep` (with `--sweep`): the BIC sweep K = 1..10 over the fit workload's
 //!   rows (textbook BIC on the rows, n_eff = n), total wall time.
 //! - `gmr`: conditional mean and covariance (Eq. 5-7) at `steps` phases, as
