@@ -7,9 +7,78 @@ use lfd_kinematics::{Chain, sawyer};
 use lfd_plan::whole_arm::{TaskFrame, WholeArm};
 use lfd_store::RobotBinding;
 
+/// What is wrong with a robot binding or with joint-space samples for it.
+/// Every message names the binding's field, the joint or the sample.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RobotError {
+    /// `robot.model` names no built-in model and no URDF is given.
+    #[error("unknown robot model {0}: the built-in model is \"sawyer\"; or give the URDF text")]
+    UnknownModel(String),
+    /// The URDF does not parse, or the tip frame is not reachable from its root.
+    #[error("robot binding: {0}")]
+    Kinematics(#[from] lfd_kinematics::KinematicsError),
+    /// The URDF has no link without a parent joint.
+    #[error("robot binding: the URDF has no root link")]
+    NoRootLink,
+    /// A 2-D skill's binding without `robot.table`.
+    #[error(
+        "the skill is 2-D but its robot binding has no table frame: set robot.table (origin, yaw) to say where the task plane lies in the base frame"
+    )]
+    NoTableFrame,
+    /// A joint name that is not a joint of the chain.
+    #[error("joint {name} is not a joint of the chain {base} -> {tip} ({chain:?})")]
+    UnknownJoint {
+        /// The name, quoted and bounded.
+        name: String,
+        /// The chain's base link.
+        base: String,
+        /// The chain's tip link.
+        tip: String,
+        /// The chain's joints, in order.
+        chain: Vec<String>,
+    },
+    /// A joint of the chain that the samples do not name.
+    #[error("joint-space samples lack joint {name:?} (need {chain:?}, got {given} joint names)")]
+    MissingJoint {
+        /// The joint.
+        name: String,
+        /// The chain's joints, in order.
+        chain: Vec<String>,
+        /// How many joint names the samples have.
+        given: usize,
+    },
+    /// A skill dimension other than 2 or 3.
+    #[error("dimension must be 2 or 3, got {0}")]
+    Dimension(usize),
+    /// A sample with a different number of values than joint names.
+    #[error("sample {index}: {values} values for {names} joint names")]
+    SampleWidth {
+        /// Sample index.
+        index: usize,
+        /// Values in the sample.
+        values: usize,
+        /// Joint names given.
+        names: usize,
+    },
+    /// Forward kinematics refused a sample (e.g. a non-finite angle).
+    #[error("sample {index}: {error}")]
+    Sample {
+        /// Sample index.
+        index: usize,
+        /// Why.
+        error: lfd_kinematics::KinematicsError,
+    },
+    /// The mapped samples do not make a demonstration.
+    #[error(transparent)]
+    Demonstration(#[from] lfd_learn::LearnError),
+    /// The whole-arm planner cannot be built for the binding.
+    #[error("robot binding: {0}")]
+    WholeArm(#[from] lfd_plan::whole_arm::ArmError),
+}
+
 /// The chain of a binding: the built-in model (`sawyer`) or the given URDF,
 /// from the URDF's root link to `tip_frame` (default `right_hand`).
-pub fn chain_for(binding: &RobotBinding) -> Result<Chain, String> {
+pub fn chain_for(binding: &RobotBinding) -> Result<Chain, RobotError> {
     let tip = if binding.tip_frame.is_empty() {
         sawyer::TIP_FRAME
     } else {
@@ -20,26 +89,22 @@ pub fn chain_for(binding: &RobotBinding) -> Result<Chain, String> {
     } else if binding.model.is_empty() || binding.model == "sawyer" {
         sawyer::SAWYER_URDF
     } else {
-        return Err(format!(
-            "unknown robot model {}: the built-in model is \"sawyer\"; or give the URDF text",
-            crate::names::quote(&binding.model)
-        ));
+        return Err(RobotError::UnknownModel(crate::names::quote(
+            &binding.model,
+        )));
     };
-    let model = lfd_kinematics::RobotModel::from_urdf_str(urdf)
-        .map_err(|e| format!("robot binding: {e}"))?;
+    let model = lfd_kinematics::RobotModel::from_urdf_str(urdf)?;
     let root = model
         .links
         .iter()
         .find(|l| l.parent_joint.is_none())
         .map(|l| l.name.clone())
-        .ok_or_else(|| "robot binding: the URDF has no root link".to_string())?;
-    Chain::new(model, &root, tip).map_err(|e| format!("robot binding: {e}"))
+        .ok_or(RobotError::NoRootLink)?;
+    Ok(Chain::new(model, &root, tip)?)
 }
 
-fn table_of(binding: &RobotBinding) -> Result<([f64; 3], f64), String> {
-    binding.table.ok_or_else(|| {
-        "the skill is 2-D but its robot binding has no table frame: set robot.table (origin, yaw) to say where the task plane lies in the base frame".to_string()
-    })
+fn table_of(binding: &RobotBinding) -> Result<([f64; 3], f64), RobotError> {
+    binding.table.ok_or(RobotError::NoTableFrame)
 }
 
 /// Maps joint-space samples `(t, joint angles in joint_names order)` of
@@ -54,13 +119,13 @@ pub fn joint_samples_to_task(
     demo_id: &str,
     joint_names: &[String],
     samples: &[(f64, Vec<f64>)],
-) -> Result<lfd_learn::Demonstration, String> {
+) -> Result<lfd_learn::Demonstration, RobotError> {
     let rows = joint_rows_to_task(binding, dimension, joint_names, samples)?;
     let rows: Vec<Vec<f64>> = rows
         .into_iter()
         .map(|(t, p)| std::iter::once(t).chain(p).collect())
         .collect();
-    lfd_learn::Demonstration::from_rows(demo_id, &rows).map_err(|e| e.to_string())
+    Ok(lfd_learn::Demonstration::from_rows(demo_id, &rows)?)
 }
 
 /// [`joint_samples_to_task`] without building the demonstration: `(t, position)` rows.
@@ -69,32 +134,34 @@ pub fn joint_rows_to_task(
     dimension: usize,
     joint_names: &[String],
     samples: &[(f64, Vec<f64>)],
-) -> Result<Vec<(f64, Vec<f64>)>, String> {
+) -> Result<Vec<(f64, Vec<f64>)>, RobotError> {
     let chain = chain_for(binding)?;
     let chain_names = chain.joint_names();
     for n in joint_names {
         if !chain_names.contains(n) {
-            return Err(format!(
-                "joint {} is not a joint of the chain {} -> {} ({chain_names:?})",
-                crate::names::quote(n),
-                chain.base_name(),
-                chain.tip_name()
-            ));
+            return Err(RobotError::UnknownJoint {
+                name: crate::names::quote(n),
+                base: chain.base_name().to_string(),
+                tip: chain.tip_name().to_string(),
+                chain: chain_names.clone(),
+            });
         }
     }
     let columns: Vec<usize> = chain_names
         .iter()
         .map(|n| {
-            joint_names.iter().position(|x| x == n).ok_or_else(|| {
-                format!(
-                    "joint-space samples lack joint {n:?} (need {chain_names:?}, got {} joint names)",
-                    joint_names.len()
-                )
-            })
+            joint_names
+                .iter()
+                .position(|x| x == n)
+                .ok_or_else(|| RobotError::MissingJoint {
+                    name: n.to_string(),
+                    chain: chain_names.clone(),
+                    given: joint_names.len(),
+                })
         })
         .collect::<Result<_, _>>()?;
     if dimension != 2 && dimension != 3 {
-        return Err(format!("dimension must be 2 or 3, got {dimension}"));
+        return Err(RobotError::Dimension(dimension));
     }
     let table = if dimension == 2 {
         Some(table_of(binding)?)
@@ -106,16 +173,16 @@ pub fn joint_rows_to_task(
         .enumerate()
         .map(|(i, (t, v))| {
             if v.len() != joint_names.len() {
-                return Err(format!(
-                    "sample {i}: {} values for {} joint names",
-                    v.len(),
-                    joint_names.len()
-                ));
+                return Err(RobotError::SampleWidth {
+                    index: i,
+                    values: v.len(),
+                    names: joint_names.len(),
+                });
             }
             let q: Vec<f64> = columns.iter().map(|&c| v[c]).collect();
             let p = chain
                 .fk(&q)
-                .map_err(|e| format!("sample {i}: {e}"))?
+                .map_err(|error| RobotError::Sample { index: i, error })?
                 .translation
                 .vector;
             Ok(match table {
@@ -133,7 +200,7 @@ pub fn joint_rows_to_task(
 /// The whole-arm planner of a binding for a `dimension`-D skill: the chain,
 /// its collision geometry and the task frame (2-D skills need the binding's
 /// table frame). Built once per cached model.
-pub fn whole_arm_for(binding: &RobotBinding, dimension: usize) -> Result<WholeArm, String> {
+pub fn whole_arm_for(binding: &RobotBinding, dimension: usize) -> Result<WholeArm, RobotError> {
     let chain = chain_for(binding)?;
     let frame = if dimension == 2 {
         let (origin, yaw) = table_of(binding)?;
@@ -146,7 +213,7 @@ pub fn whole_arm_for(binding: &RobotBinding, dimension: usize) -> Result<WholeAr
     } else {
         vec![0.0; chain.dof()]
     };
-    WholeArm::new(chain, frame, rest).map_err(|e| format!("robot binding: {e}"))
+    Ok(WholeArm::new(chain, frame, rest)?)
 }
 
 #[cfg(test)]
@@ -196,27 +263,44 @@ mod tests {
         let b = binding(None);
         let mut n = names();
         n[3] = "elbow".into();
+        let e = joint_rows_to_task(&b, 3, &n, &[(0.0, vec![0.0; 7])]).unwrap_err();
         assert!(
-            joint_rows_to_task(&b, 3, &n, &[(0.0, vec![0.0; 7])])
-                .unwrap_err()
-                .contains("elbow")
+            matches!(&e, RobotError::UnknownJoint { name, .. } if name.contains("elbow")),
+            "{e:?}"
         );
+        assert!(e.to_string().contains("elbow"), "{e}");
+        let e = joint_rows_to_task(&b, 3, &names()[..6], &[(0.0, vec![0.0; 6])]).unwrap_err();
         assert!(
-            joint_rows_to_task(&b, 3, &names()[..6], &[(0.0, vec![0.0; 6])])
-                .unwrap_err()
-                .contains("right_j6")
+            matches!(&e, RobotError::MissingJoint { name, given: 6, .. } if name == "right_j6"),
+            "{e:?}"
         );
-        assert!(
-            joint_rows_to_task(&b, 2, &names(), &[(0.0, vec![0.0; 7])])
-                .unwrap_err()
-                .contains("table")
+        let e = joint_rows_to_task(&b, 2, &names(), &[(0.0, vec![0.0; 7])]).unwrap_err();
+        assert_eq!(e, RobotError::NoTableFrame);
+        assert!(e.to_string().contains("robot.table"), "{e}");
+        let e = joint_rows_to_task(&b, 3, &names(), &[(0.0, vec![0.0; 6])]).unwrap_err();
+        assert_eq!(
+            e,
+            RobotError::SampleWidth {
+                index: 0,
+                values: 6,
+                names: 7
+            }
+        );
+        assert_eq!(
+            joint_rows_to_task(&b, 4, &names(), &[(0.0, vec![0.0; 7])]).unwrap_err(),
+            RobotError::Dimension(4)
         );
         let mut bad_tip = binding(None);
         bad_tip.tip_frame = "gripper".into();
+        let e = joint_rows_to_task(&bad_tip, 3, &names(), &[(0.0, vec![0.0; 7])]).unwrap_err();
+        assert!(matches!(e, RobotError::Kinematics(_)), "{e:?}");
+        assert!(e.to_string().contains("gripper"), "{e}");
+        let mut unknown = binding(None);
+        unknown.model = "ur5".into();
+        let e = chain_for(&unknown).unwrap_err();
         assert!(
-            joint_rows_to_task(&bad_tip, 3, &names(), &[(0.0, vec![0.0; 7])])
-                .unwrap_err()
-                .contains("gripper")
+            matches!(&e, RobotError::UnknownModel(m) if m.contains("ur5")),
+            "{e:?}"
         );
     }
 
@@ -270,10 +354,9 @@ mod tests {
             "{reason}"
         );
         // A 2-D skill needs the binding's table frame.
-        assert!(
-            whole_arm_for(&binding(None), 2)
-                .unwrap_err()
-                .contains("table")
+        assert_eq!(
+            whole_arm_for(&binding(None), 2).unwrap_err(),
+            RobotError::NoTableFrame
         );
     }
 }

@@ -21,11 +21,14 @@ pub(crate) struct CachedModel {
     train_seconds: f64,
     robot: Option<RobotBinding>,
     /// The binding's whole-arm planner, built on first use.
-    arm: OnceLock<Result<Arc<WholeArm>, String>>,
+    arm: OnceLock<Result<Arc<WholeArm>, crate::robot::RobotError>>,
 }
 
 impl CachedModel {
-    fn whole_arm(&self, dimension: usize) -> Option<Result<Arc<WholeArm>, String>> {
+    fn whole_arm(
+        &self,
+        dimension: usize,
+    ) -> Option<Result<Arc<WholeArm>, crate::robot::RobotError>> {
         let robot = self.robot.as_ref()?;
         Some(
             self.arm
@@ -100,7 +103,7 @@ impl Engine {
                         head.id
                     )));
                 }
-                Some(Err(e)) => return Err(EngineError::FailedPrecondition(e)),
+                Some(Err(e)) => return Err(EngineError::FailedPrecondition(e.to_string())),
                 Some(Ok(a)) => {
                     // Bad obstacles for the arm are refused before planning.
                     a.obstacles(&params.obstacles, &req.heights)

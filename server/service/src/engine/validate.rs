@@ -49,7 +49,7 @@ pub(super) fn validate_robot(r: &RobotBinding, dimension: usize) -> Result<(), E
     // The binding is used at once: the URDF must parse and the tip frame must
     // be a link reachable from the root (the chain whose joints joint-space
     // demonstrations name).
-    crate::robot::chain_for(r).map_err(EngineError::InvalidArgument)?;
+    crate::robot::chain_for(r).map_err(|e| EngineError::InvalidArgument(e.to_string()))?;
     Ok(())
 }
 
