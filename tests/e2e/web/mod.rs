@@ -191,6 +191,14 @@ fn check_api(addr: SocketAddr) {
     assert_eq!(st, 200, "{skill}");
     let revision = skill["revision"].as_u64().unwrap();
     assert_eq!(skill["demonstrations"].as_array().unwrap().len(), 3);
+    // Each demonstration carries ListDemonstrations' consistency figures.
+    for d in skill["demonstrations"].as_array().unwrap() {
+        let dtw = d["dtw_distance"].as_f64().unwrap_or_else(|| panic!("{d}"));
+        let score = d["score"].as_f64().unwrap_or_else(|| panic!("{d}"));
+        let outlier = d["outlier"].as_bool().unwrap_or_else(|| panic!("{d}"));
+        assert!(dtw >= 0.0 && dtw < 0.05, "{d}");
+        assert_eq!(outlier, score > 3.5, "{d}");
+    }
     assert_eq!(skill["model"]["components"].as_array().unwrap().len(), 6);
     assert_eq!(
         skill["model"]["components"][0]["covariance"]

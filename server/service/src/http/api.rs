@@ -550,6 +550,23 @@ impl App {
                 })
             })
             .collect();
+        // The consistency figures of ListDemonstrations, per demonstration:
+        // the DTW distance to the aligned mean, its robust score and the
+        // outlier flag (absent when the set cannot be assessed).
+        let figures = self
+            .engine
+            .list_demonstrations(&rec.id, rec.revision)
+            .await
+            .ok()
+            .map(|l| l.demonstrations);
+        if let (Some(figures), Some(list)) = (figures, v["demonstrations"].as_array_mut()) {
+            for (d, f) in list.iter_mut().zip(figures) {
+                let a = &f.assessment;
+                d["dtw_distance"] = json!(a.dtw_distance);
+                d["score"] = json!(a.score);
+                d["outlier"] = json!(a.outlier);
+            }
+        }
         v["model"] = match &rec.model {
             Some(m) => model_json(m, rec.train_seconds),
             None => Value::Null,

@@ -237,12 +237,16 @@ function renderAliases(skill) {
 }
 
 function renderDemos(skill) {
-  const rows = skill.demonstrations.map((d) => el('tr', {},
+  const flag = (d) => d.outlier === undefined ? '—' : (d.outlier ? `outlier (score ${d.score.toFixed(1)})` : 'consistent');
+  const dtw = (d) => d.dtw_distance === undefined ? '—' : (d.dtw_distance * 1e3).toFixed(2) + ' mm';
+  const rows = skill.demonstrations.map((d) => el('tr', d.outlier ? { class: 'outlier' } : {},
     el('td', { text: d.id }), el('td', { text: String(d.samples.length) }),
-    el('td', { text: d.duration.toFixed(3) + ' s' }), el('td', { text: d.joint_space ? 'joint' : 'task' })));
+    el('td', { text: d.duration.toFixed(3) + ' s' }), el('td', { text: d.joint_space ? 'joint' : 'task' }),
+    el('td', { text: dtw(d) }), el('td', { text: flag(d) })));
   $('demo-table').replaceChildren(rows.length ? el('table', {},
     el('thead', {}, el('tr', {}, el('th', { text: 'id' }), el('th', { text: 'samples' }),
-      el('th', { text: 'duration' }), el('th', { text: 'uploaded in' }))),
+      el('th', { text: 'duration' }), el('th', { text: 'uploaded in' }),
+      el('th', { text: 'DTW to mean' }), el('th', { text: 'flag' }))),
     el('tbody', {}, ...rows)) : el('p', { class: 'muted', text: 'No demonstrations.' }));
 }
 
@@ -327,7 +331,10 @@ function drawStatic(plot, skill) {
   const t3 = svg('text', { class: 'axis', x: x0, y: y0 - 5 });
   t3.textContent = bar >= 1 ? `${bar} m` : `${+(bar * 100).toFixed(3)} cm`;
   L.frame.append(t3);
-  for (const d of skill.demonstrations) L.demos.append(polyline(plot, d.samples.map((s) => s.slice(1)), 'demo', 'demonstration'));
+  for (const d of skill.demonstrations) {
+    L.demos.append(polyline(plot, d.samples.map((s) => s.slice(1)), d.outlier ? 'demo outlier' : 'demo',
+      d.outlier ? 'outlier demonstration' : 'demonstration'));
+  }
   if (skill.reference) L.reference.append(polyline(plot, skill.reference.map((w) => w.position), 'ref', 'reference'));
 }
 function niceBar(ext) {
