@@ -768,7 +768,8 @@ function renderVerification() {
   const v = r.verification;
   box.dataset.success = String(v.success);
   const rows = [
-    ['minimum clearance', mm(v.min_clearance)],
+    // 1e9 m is the JSON's stand-in for +∞ (no obstacles)
+    ['minimum clearance', v.min_clearance >= 1e9 ? '— (no obstacles)' : mm(v.min_clearance)],
     ['goal error', mm(v.goal_error)],
     ['largest deviation from the reference', mm(v.max_deviation)],
     ['RMS deviation', mm(v.rms_deviation)],
