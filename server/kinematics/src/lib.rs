@@ -11,6 +11,7 @@
 //!   space of the tool task.
 //! * [`sawyer`]: the built-in Sawyer model.
 #![warn(missing_docs)]
+#![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used))]
 
 pub mod avoid;
 pub mod collision;

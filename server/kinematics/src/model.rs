@@ -220,8 +220,9 @@ impl RobotModel {
                     | urdf_rs::JointType::Planar
                     | urdf_rs::JointType::Spherical
             ) {
-                joints.last_mut().expect("just pushed").name =
-                    format!("{}\u{0}{:?}", j.name, j.joint_type);
+                #[allow(clippy::expect_used)] // the joint was pushed just above
+                let last = joints.last_mut().expect("just pushed");
+                last.name = format!("{}\u{0}{:?}", j.name, j.joint_type);
             }
         }
         // Cycle check: walking up from every link must reach a root.

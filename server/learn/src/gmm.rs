@@ -232,7 +232,11 @@ impl Gmm {
 
     pub(crate) fn prepared(&self) -> Prepared {
         let (w, mu, cov) = self.flat();
-        prepare_flat(&w, &mu, &cov, self.dim()).expect("Gmm invariant: covariances are SPD")
+        // A Gmm is only built from SPD covariances (checked by their Cholesky factor).
+        #[allow(clippy::expect_used)]
+        let prepared =
+            prepare_flat(&w, &mu, &cov, self.dim()).expect("Gmm invariant: covariances are SPD");
+        prepared
     }
 
     /// Log-density log p(x | theta) (Eq. 1 with Eq. 4), computed with log-sum-exp.
@@ -455,7 +459,10 @@ impl GmmParams {
                 best = Some(fitted);
             }
         }
-        Ok(best.expect("n_init >= 1"))
+        // `n_init >= 1` is validated, so the loop ran at least once.
+        #[allow(clippy::expect_used)]
+        let best = best.expect("n_init >= 1");
+        Ok(best)
     }
 
     /// Warm-started EM (incremental training hook, beyond the paper): starts
@@ -617,6 +624,8 @@ impl Engine for General {
         Ok(())
     }
     fn pass(&mut self) -> f64 {
+        // em_loop calls prepare before every pass.
+        #[allow(clippy::expect_used)]
         let p = self.prep.as_ref().expect("prepared before the pass");
         e_step(p, &self.x, self.n, &mut self.resp, &mut self.point_ll)
     }
@@ -883,6 +892,8 @@ fn kmeans_init(x: &[f64], n: usize, d: usize, k: usize, rng: &mut ChaCha8Rng) ->
                 }
             }
         }
+        // `trials >= 2`, so at least one candidate was scored.
+        #[allow(clippy::expect_used)]
         let (_, pick) = best.expect("at least two candidates");
         centres.extend_from_slice(&x[pick * d..(pick + 1) * d]);
         closest.copy_from_slice(&best_dist);

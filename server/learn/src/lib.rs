@@ -8,6 +8,7 @@
 //!
 //! This crate is pure: no I/O, no async runtime, deterministic for a given seed.
 #![warn(missing_docs)]
+#![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used))]
 // The numeric kernels index several parallel flat buffers at once; index
 // loops are the clearer form there.
 #![allow(clippy::needless_range_loop)]

@@ -244,9 +244,13 @@ pub fn train(
         }
     }
     let best_k = match criterion {
+        // The first K of the range is always fitted (its error returns above).
+        #[allow(clippy::expect_used)]
         Some(c) => crate::select::choose(&table, c).expect("at least one candidate"),
         None => *ks.start(),
     };
+    // `choose` picks among the table's rows, and a fixed K is the table's only row.
+    #[allow(clippy::expect_used)]
     let idx = table
         .iter()
         .position(|s| s.components == best_k)

@@ -9,6 +9,7 @@
 //!
 //! 2-D and 3-D share one source. Pure: no I/O, no async runtime.
 #![warn(missing_docs)]
+#![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used))]
 
 pub mod collider;
 pub mod ellipse;

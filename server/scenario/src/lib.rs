@@ -7,6 +7,7 @@
 //! Used by the CLI, the Sawyer bridge and the tests, so that every client
 //! reads the same files the same way. Pure: no I/O, no async runtime.
 #![warn(missing_docs)]
+#![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used))]
 
 pub mod closed_loop;
 mod error;

@@ -5,6 +5,7 @@
 //! nothing changes. Backends: [`embedded`] (redb, one file, ACID; the default)
 //! and [`postgres`] (many server replicas on one database).
 #![warn(missing_docs)]
+#![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used))]
 
 pub mod embedded;
 pub mod postgres;
