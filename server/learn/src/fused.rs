@@ -164,8 +164,10 @@ impl<const D: usize> Fused<D> {
     /// [`Fused::prepare`]; returns the total log-likelihood.
     ///
     /// The body is compiled once more with the CPU's wider vector
-    /// instructions (AVX2 and FMA on x86-64, chosen at run time), so the
-    /// loops below vectorise four samples wide where the CPU allows it.
+    /// instructions (AVX2 on x86-64, chosen at run time), so the loops below
+    /// vectorise four samples wide where the CPU allows it. The operations
+    /// and their order stay the same in both versions: Rust contracts no
+    /// `a * b + c` into an FMA, and the vectoriser does not reorder sums.
     pub(crate) fn pass(&mut self) -> f64 {
         pulp::Arch::new().dispatch(Pass(self))
     }

@@ -773,14 +773,7 @@ fn m_step(
                 }
             }
         }
-        for a in 0..d {
-            for b in 0..=a {
-                let v = c[a * d + b] / nk[m];
-                c[a * d + b] = v;
-                c[b * d + a] = v;
-            }
-            c[a * d + a] += reg;
-        }
+        finish_covariance(c, d, nk[m], reg);
         st.weights[m] = nk[m] / n as f64;
     }
     if !empty.is_empty() {
@@ -912,6 +905,20 @@ fn kmeans_init(x: &[f64], n: usize, d: usize, k: usize, rng: &mut ChaCha8Rng) ->
     labels
 }
 
+/// The covariance (Eq. 13) from the lower triangle of a component's
+/// weighted scatter sums `c` (d x d, row-major) and its mass: divided by the
+/// mass, mirrored to the upper triangle, with the ridge on the diagonal.
+fn finish_covariance(c: &mut [f64], d: usize, mass: f64, reg: f64) {
+    for a in 0..d {
+        for b in 0..=a {
+            let v = c[a * d + b] / mass;
+            c[a * d + b] = v;
+            c[b * d + a] = v;
+        }
+        c[a * d + a] += reg;
+    }
+}
+
 /// Initial parameters from hard labels (the M-step with one-hot responsibilities).
 /// An empty cluster gets the worst-covered sample, handled by `m_step`.
 ///
@@ -951,15 +958,12 @@ fn m_step_hard(x: &[f64], n: usize, d: usize, k: usize, labels: &[usize], reg: f
             }
         }
         for m in 0..k {
-            let c = &mut st.covs[m * d * d..(m + 1) * d * d];
-            for a in 0..d {
-                for b in 0..=a {
-                    let v = c[a * d + b] / counts[m] as f64;
-                    c[a * d + b] = v;
-                    c[b * d + a] = v;
-                }
-                c[a * d + a] += reg;
-            }
+            finish_covariance(
+                &mut st.covs[m * d * d..(m + 1) * d * d],
+                d,
+                counts[m] as f64,
+                reg,
+            );
         }
         return st;
     }
