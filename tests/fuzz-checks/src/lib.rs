@@ -18,7 +18,9 @@ mod files;
 mod requests;
 
 pub use files::{demo_csv, scenario_json};
-pub use requests::{reproduce_checked, reproduce_request, skill_messages, track_messages};
+pub use requests::{
+    finite, reproduce_checked, reproduce_request, skill_messages, track_messages, train_small_skill,
+};
 
 /// The body of a fuzz target.
 pub type Body = fn(&[u8]);

@@ -44,6 +44,7 @@ struct Fixture {
     _dir: tempfile::TempDir,
 }
 
+/// Four small demonstrations of a `dim`-D sweep (41 samples each, 2 s).
 fn demos(dim: usize) -> Vec<DemoChunk> {
     (0..4)
         .map(|d| DemoChunk {
@@ -65,7 +66,10 @@ fn demos(dim: usize) -> Vec<DemoChunk> {
         .collect()
 }
 
-async fn trained(engine: &Engine, id: &str, dim: usize) -> Result<(), EngineError> {
+/// Creates skill `id` of dimension `dim` in `engine`, uploads four small
+/// demonstrations and trains it with K = 3: the skills the request checks
+/// run against.
+pub async fn train_small_skill(engine: &Engine, id: &str, dim: usize) -> Result<(), EngineError> {
     engine
         .create_skill(NewSkill {
             id: id.into(),
@@ -109,7 +113,7 @@ fn fixture() -> &'static Fixture {
             };
             let engine = Engine::new(Arc::clone(&store), limits);
             for (id, dim) in [("flat", 2), ("solid", 3)] {
-                trained(&engine, id, dim)
+                train_small_skill(&engine, id, dim)
                     .await
                     .unwrap_or_else(|e| panic!("training {id}: {e}"));
             }
@@ -123,7 +127,8 @@ fn fixture() -> &'static Fixture {
     })
 }
 
-fn finite(w: &[lfd_plan::Waypoint]) -> bool {
+/// Whether every time, position, velocity and acceleration of `w` is finite.
+pub fn finite(w: &[lfd_plan::Waypoint]) -> bool {
     w.iter().all(|p| {
         p.t.is_finite()
             && p.position.iter().all(|x| x.is_finite())

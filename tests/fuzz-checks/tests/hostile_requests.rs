@@ -5,60 +5,16 @@
 //! vector lengths, degenerate hulls and odd enum values go through the
 //! protobuf→domain conversion, the validation and the planner. Each is
 //! either refused with a client error or answered with finite numbers only;
-//! never a panic, never INTERNAL.
+//! never a panic, never INTERNAL. Unlike the `reproduce_request` fuzz target
+//! (same skills, same checks), it runs under the default limits and its
+//! requests name only skills that exist, so NOT_FOUND counts as a failure.
 use std::sync::Arc;
 
+use lfd_fuzz_checks::{finite, train_small_skill};
 use lfd_proto::v1 as pb;
-use lfd_service::engine::{CancelToken, DemoChunk, NewSkill, SampleSpace};
 use lfd_service::{Engine, EngineError, Limits, convert};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, TestRunner};
-
-fn demos(dim: usize) -> Vec<DemoChunk> {
-    (0..4)
-        .map(|d| DemoChunk {
-            demonstration_id: format!("d{d}"),
-            space: SampleSpace::Task,
-            joint_names: vec![],
-            samples: (0..=40)
-                .map(|i| {
-                    let s = i as f64 / 40.0;
-                    let w = 0.002 * d as f64;
-                    let mut p = vec![0.12 * s + w, 0.1 * s * s - w];
-                    if dim == 3 {
-                        p.push(0.03 * s + w);
-                    }
-                    (s * 2.0, p)
-                })
-                .collect(),
-        })
-        .collect()
-}
-
-async fn trained(engine: &Engine, id: &str, dim: usize) {
-    engine
-        .create_skill(NewSkill {
-            id: id.into(),
-            description: String::new(),
-            dimension: dim,
-            robot: None,
-        })
-        .await
-        .expect("create");
-    let mut up = engine.begin_upload(id, None, false).await.expect("begin");
-    for c in demos(dim) {
-        up.push(c).expect("push");
-    }
-    up.commit().await.expect("upload");
-    let config = lfd_learn::TrainConfig {
-        components: lfd_learn::ComponentChoice::Fixed(3),
-        ..Default::default()
-    };
-    engine
-        .train_skill(id, None, config, |_| {}, CancelToken::new())
-        .await
-        .expect("train");
-}
 
 fn number() -> impl Strategy<Value = f64> {
     prop_oneof![
@@ -158,15 +114,6 @@ fn request() -> impl Strategy<Value = pb::ReproduceRequest> {
         )
 }
 
-fn finite(w: &[lfd_plan::Waypoint]) -> bool {
-    w.iter().all(|p| {
-        p.t.is_finite()
-            && p.position.iter().all(|x| x.is_finite())
-            && p.velocity.iter().all(|x| x.is_finite())
-            && p.acceleration.iter().all(|x| x.is_finite())
-    })
-}
-
 #[test]
 fn hostile_reproduce_requests_are_refused_or_finite() {
     let rt = tokio::runtime::Builder::new_multi_thread()
@@ -181,8 +128,11 @@ fn hostile_reproduce_requests_are_refused_or_finite() {
             .await
             .expect("store");
         let engine = Engine::new(Arc::clone(&store), Limits::default());
-        trained(&engine, "flat", 2).await;
-        trained(&engine, "solid", 3).await;
+        for (id, dim) in [("flat", 2), ("solid", 3)] {
+            train_small_skill(&engine, id, dim)
+                .await
+                .unwrap_or_else(|e| panic!("training {id}: {e}"));
+        }
         engine
     });
     let mut runner = TestRunner::new(Config {
