@@ -340,6 +340,15 @@ macro_rules! out {
     }};
 }
 
+/// Writes already formatted text (tables that end in a newline) to stdout,
+/// with the same handling of a reader that has gone as [`out!`].
+fn out_text(text: &str) {
+    use std::io::Write as _;
+    if let Err(e) = std::io::stdout().lock().write_all(text.as_bytes()) {
+        stdout_failed(&e);
+    }
+}
+
 fn stdout_failed(e: &std::io::Error) -> ! {
     if e.kind() == std::io::ErrorKind::BrokenPipe {
         std::process::exit(Exit::Success.code());
@@ -509,7 +518,7 @@ async fn run(cli: Cli) -> Result<Exit> {
                             );
                         }
                         if let Some(r) = &s.training_report {
-                            print!("{}", rpc::report_table(r));
+                            out_text(&rpc::report_table(r));
                         }
                     }
                 }
@@ -544,7 +553,7 @@ async fn run(cli: Cli) -> Result<Exit> {
             if cli.json {
                 print_json(&convert::demonstrations_json(&r));
             } else {
-                print!("{}", convert::demonstrations_table(&r));
+                out_text(&convert::demonstrations_table(&r));
                 let n = r.demonstrations.iter().filter(|d| d.outlier).count();
                 out!(
                     "{} revision {}: {} demonstration(s), {n} outlier(s) (score > {})",
@@ -596,7 +605,7 @@ async fn run(cli: Cli) -> Result<Exit> {
             } else {
                 out!("trained {} (revision {})", s.name, s.revision);
                 if let Some(r) = &s.training_report {
-                    print!("{}", rpc::report_table(r));
+                    out_text(&rpc::report_table(r));
                 }
             }
         }
