@@ -32,19 +32,7 @@ struct DemonstrationRepr {
 impl TryFrom<DemonstrationRepr> for Demonstration {
     type Error = LearnError;
     fn try_from(r: DemonstrationRepr) -> Result<Self, LearnError> {
-        if r.dim == 0 || r.positions.len() != r.times.len() * r.dim {
-            return Err(LearnError::InvalidDemonstration {
-                demo: r.id,
-                problem: format!(
-                    "{} coordinates do not make {} samples of dimension {}",
-                    r.positions.len(),
-                    r.times.len(),
-                    r.dim
-                ),
-            });
-        }
-        let pos = r.positions.chunks(r.dim).map(|c| c.to_vec()).collect();
-        Demonstration::new(r.id, r.times, pos)
+        Demonstration::from_flat(r.id, r.times, &r.positions, r.dim)
     }
 }
 
@@ -167,6 +155,29 @@ impl Demonstration {
             })
             .collect()
     }
+    /// Validates and builds a demonstration from row-major positions
+    /// (`times.len() * dim` numbers), as [`Demonstration::positions`] gives
+    /// them. Same checks as [`Demonstration::new`].
+    pub fn from_flat(
+        id: impl Into<String>,
+        times: Vec<f64>,
+        positions: &[f64],
+        dim: usize,
+    ) -> Result<Self, LearnError> {
+        let id = id.into();
+        if dim == 0 || positions.len() != times.len() * dim {
+            return Err(LearnError::InvalidDemonstration {
+                demo: id,
+                problem: format!(
+                    "{} coordinates do not make {} samples of dimension {dim}",
+                    positions.len(),
+                    times.len(),
+                ),
+            });
+        }
+        let pos = positions.chunks(dim).map(|c| c.to_vec()).collect();
+        Demonstration::new(id, times, pos)
+    }
     /// Identifier.
     pub fn id(&self) -> &str {
         &self.id
@@ -186,6 +197,10 @@ impl Demonstration {
     /// Timestamps.
     pub fn times(&self) -> &[f64] {
         &self.times
+    }
+    /// All positions, row-major (`len() * dim()` numbers).
+    pub fn positions(&self) -> &[f64] {
+        &self.positions
     }
     /// Position of sample `i`.
     pub fn position(&self, i: usize) -> &[f64] {

@@ -2,11 +2,13 @@
 //! conversion from the wire validates what the domain types cannot express
 //! (enum values, oneofs, ranges of optional fields) and applies the documented
 //! defaults (0 / unset = default).
-use lfd_learn::{AlignConfig, ComponentChoice, Criterion, TrainConfig, TrainEvent, TrainedModel};
+use lfd_learn::{
+    AlignConfig, ComponentChoice, Criterion, TrainConfig, TrainEvent, TrainedModel, TrainingReport,
+};
 use lfd_plan::track::{self, SceneUpdate};
 use lfd_plan::{Method, Obstacle, ReproduceParams, Reproduction, Shape, Waypoint};
 use lfd_proto::v1 as pb;
-use lfd_store::{RobotBinding, SkillRecord};
+use lfd_store::{RobotBinding, SkillRecord, SkillSummary};
 
 use crate::EngineError;
 use crate::engine::{
@@ -139,8 +141,7 @@ pub fn model_to_pb(m: &TrainedModel) -> pb::Model {
     }
 }
 
-fn report_to_pb(m: &TrainedModel, train_seconds: f64) -> pb::TrainingReport {
-    let r = &m.report;
+fn report_to_pb(r: &TrainingReport, train_seconds: f64) -> pb::TrainingReport {
     pb::TrainingReport {
         components: r.components as i32,
         criterion: criterion_to_pb(r.criterion),
@@ -160,9 +161,9 @@ fn report_to_pb(m: &TrainedModel, train_seconds: f64) -> pb::TrainingReport {
     }
 }
 
-/// A skill record to the wire. `full`: include demonstration summaries and
-/// model parameters (GetSkill and writes); listings leave them out.
-pub fn skill_to_pb(r: &SkillRecord, full: bool) -> pb::Skill {
+/// A listed revision to the wire: no demonstration summaries, no model
+/// parameters (ListSkills, ListSkillRevisions).
+pub fn summary_to_pb(r: &SkillSummary) -> pb::Skill {
     let state = match engine::state_of(r) {
         SkillState::Empty => pb::SkillState::Empty,
         SkillState::Untrained => pb::SkillState::Untrained,
@@ -177,31 +178,34 @@ pub fn skill_to_pb(r: &SkillRecord, full: bool) -> pb::Skill {
         create_time: Some(timestamp(r.create_time_ms)),
         update_time: Some(timestamp(r.update_time_ms)),
         state: state as i32,
-        demonstrations: if full {
-            r.demonstrations
-                .iter()
-                .map(|d| pb::DemonstrationSummary {
-                    id: d.demo.id().to_string(),
-                    samples: d.demo.len() as i32,
-                    duration: d.demo.duration(),
-                    space: if d.joint_space {
-                        pb::SampleSpace::Joint
-                    } else {
-                        pb::SampleSpace::Task
-                    } as i32,
-                })
-                .collect()
-        } else {
-            vec![]
-        },
-        model: if full {
-            r.model.as_ref().map(model_to_pb)
-        } else {
-            None
-        },
-        training_report: r.model.as_ref().map(|m| report_to_pb(m, r.train_seconds)),
+        demonstrations: vec![],
+        model: None,
+        training_report: r.report.as_ref().map(|m| report_to_pb(m, r.train_seconds)),
         robot: r.robot.as_ref().map(robot_to_pb),
         aliases: r.aliases.iter().map(|(k, v)| (k.clone(), *v)).collect(),
+    }
+}
+
+/// A whole skill revision to the wire, with demonstration summaries and model
+/// parameters (GetSkill and writes).
+pub fn skill_to_pb(r: &SkillRecord) -> pb::Skill {
+    pb::Skill {
+        demonstrations: r
+            .demonstrations
+            .iter()
+            .map(|d| pb::DemonstrationSummary {
+                id: d.demo.id().to_string(),
+                samples: d.demo.len() as i32,
+                duration: d.demo.duration(),
+                space: if d.joint_space {
+                    pb::SampleSpace::Joint
+                } else {
+                    pb::SampleSpace::Task
+                } as i32,
+            })
+            .collect(),
+        model: r.model.as_ref().map(model_to_pb),
+        ..summary_to_pb(&r.summary())
     }
 }
 
@@ -228,7 +232,7 @@ pub fn chunk_from_pb(c: pb::DemonstrationChunk) -> Result<DemoChunk, EngineError
 /// Upload outcome to the wire.
 pub fn upload_to_pb(o: &UploadOutcome) -> pb::UploadDemonstrationsResponse {
     pb::UploadDemonstrationsResponse {
-        skill: Some(skill_to_pb(&o.record, true)),
+        skill: Some(skill_to_pb(&o.record)),
         demonstrations_received: o.demonstrations_received as i32,
         samples_received: o.samples_received as i64,
     }

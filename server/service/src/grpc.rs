@@ -140,7 +140,7 @@ impl SkillService for SkillServiceImpl {
         let new = convert::new_skill_from_pb(request.into_inner())?;
         let r = self.engine.create_skill(new).await?;
         Ok(Response::new(pb::CreateSkillResponse {
-            skill: Some(convert::skill_to_pb(&r, true)),
+            skill: Some(convert::skill_to_pb(&r)),
         }))
     }
 
@@ -151,7 +151,7 @@ impl SkillService for SkillServiceImpl {
         let r = request.into_inner();
         let rec = self.engine.get_skill(&r.name, r.revision).await?;
         Ok(Response::new(pb::GetSkillResponse {
-            skill: Some(convert::skill_to_pb(&rec, true)),
+            skill: Some(convert::skill_to_pb(&rec)),
         }))
     }
 
@@ -165,11 +165,7 @@ impl SkillService for SkillServiceImpl {
             .list_skills(page_size(r.page_size)?, opt(&r.page_token))
             .await?;
         Ok(Response::new(pb::ListSkillsResponse {
-            skills: page
-                .items
-                .iter()
-                .map(|s| convert::skill_to_pb(s, false))
-                .collect(),
+            skills: page.items.iter().map(convert::summary_to_pb).collect(),
             next_page_token: page.next_page_token.unwrap_or_default(),
         }))
     }
@@ -267,7 +263,7 @@ impl SkillService for SkillServiceImpl {
                     .await;
                 let last = out.map(|o| pb::TrainSkillResponse {
                     event: Some(pb::train_skill_response::Event::Skill(
-                        convert::skill_to_pb(&o.record, true),
+                        convert::skill_to_pb(&o.record),
                     )),
                 });
                 let _ = tx.send(last.map_err(Status::from)).await;
@@ -365,7 +361,7 @@ impl SkillService for SkillServiceImpl {
             .delete_demonstrations(&r.name, &r.ids, opt(&r.etag))
             .await?;
         Ok(Response::new(pb::DeleteDemonstrationsResponse {
-            skill: Some(convert::skill_to_pb(&out.record, true)),
+            skill: Some(convert::skill_to_pb(&out.record)),
             deleted_ids: out.deleted,
         }))
     }
@@ -380,11 +376,7 @@ impl SkillService for SkillServiceImpl {
             .list_revisions(&r.name, page_size(r.page_size)?, opt(&r.page_token))
             .await?;
         Ok(Response::new(pb::ListSkillRevisionsResponse {
-            revisions: page
-                .items
-                .iter()
-                .map(|s| convert::skill_to_pb(s, false))
-                .collect(),
+            revisions: page.items.iter().map(convert::summary_to_pb).collect(),
             next_page_token: page.next_page_token.unwrap_or_default(),
         }))
     }
@@ -399,7 +391,7 @@ impl SkillService for SkillServiceImpl {
             .rollback(&r.name, r.revision, opt(&r.etag))
             .await?;
         Ok(Response::new(pb::RollbackSkillResponse {
-            skill: Some(convert::skill_to_pb(&rec, true)),
+            skill: Some(convert::skill_to_pb(&rec)),
         }))
     }
 
@@ -413,7 +405,7 @@ impl SkillService for SkillServiceImpl {
             .set_alias(&r.name, &r.alias, r.revision, opt(&r.etag))
             .await?;
         Ok(Response::new(pb::SetSkillAliasResponse {
-            skill: Some(convert::skill_to_pb(&rec, true)),
+            skill: Some(convert::skill_to_pb(&rec)),
         }))
     }
 }

@@ -8,7 +8,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use async_trait::async_trait;
-use lfd_store::{Page, SkillHead, SkillRecord, SkillStore, StoreError};
+use lfd_store::{Page, SkillHead, SkillRecord, SkillStore, SkillSummary, StoreError, StoreStats};
 use tracing::Instrument;
 
 use crate::metrics::Metrics;
@@ -81,6 +81,7 @@ fn span_name(op: &'static str) -> &'static str {
         "put" => "store.put",
         "delete" => "store.delete",
         "head" => "store.head",
+        "stats" => "store.stats",
         _ => "store",
     }
 }
@@ -111,7 +112,7 @@ impl SkillStore for ObservedStore {
         &self,
         page_size: usize,
         page_token: Option<&str>,
-    ) -> Result<Page<SkillRecord>, StoreError> {
+    ) -> Result<Page<SkillSummary>, StoreError> {
         self.observe("list", true, self.inner.list(page_size, page_token))
             .await
     }
@@ -120,7 +121,7 @@ impl SkillStore for ObservedStore {
         id: &str,
         page_size: usize,
         page_token: Option<&str>,
-    ) -> Result<Page<SkillRecord>, StoreError> {
+    ) -> Result<Page<SkillSummary>, StoreError> {
         self.observe(
             "revisions",
             true,
@@ -135,6 +136,9 @@ impl SkillStore for ObservedStore {
     ) -> Result<SkillRecord, StoreError> {
         self.observe("put", true, self.inner.put(next, expected_etag))
             .await
+    }
+    async fn stats(&self) -> Result<StoreStats, StoreError> {
+        self.observe("stats", true, self.inner.stats()).await
     }
     async fn delete(&self, id: &str, expected_etag: Option<&str>) -> Result<(), StoreError> {
         self.observe("delete", true, self.inner.delete(id, expected_etag))

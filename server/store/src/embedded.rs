@@ -1,11 +1,21 @@
 //! Embedded ACID backend on redb: one file, crash-safe.
 //!
-//! # Layout
+//! # Layout (schema version 2)
 //!
-//! Three redb tables in one file:
-//! - `meta`: `"schema_version"` -> [`crate::SCHEMA_VERSION`];
-//! - `heads`: skill id -> JSON [`crate::SkillHead`] (latest revision, etag, aliases);
-//! - `revisions`: `(skill id, revision)` -> JSON [`SkillRecord`], immutable.
+//! Five redb tables in one file, laid out as the [`layout`](crate::layout)
+//! module describes:
+//! - `meta`: `"schema_version"` -> [`crate::SCHEMA_VERSION`], `"blob_bytes"` ->
+//!   the bytes of all blobs;
+//! - `heads`: skill id -> JSON [`SkillSummary`] of the latest revision (what
+//!   listings read);
+//! - `revision_rows`: `(skill id, revision)` -> JSON row (summary and blob
+//!   keys), immutable;
+//! - `blobs`: key -> bytes of a demonstration set or a model, stored once;
+//! - `blob_refs`: key -> number of rows that reference it.
+//!
+//! A file of schema version 1 (`revisions`: `(skill id, revision)` -> a whole
+//! JSON record) is migrated when it is opened, in one write transaction: it is
+//! all done or, after a crash, not started.
 //!
 //! # Guarantees
 //!
@@ -23,15 +33,21 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use async_trait::async_trait;
-use redb::{Database, ReadableDatabase, ReadableTable, TableDefinition};
+use redb::{Database, ReadableDatabase, ReadableTable, ReadableTableMetadata, TableDefinition};
 
+use crate::layout::{Blob, RevisionRow, assemble, split};
 use crate::{
-    Page, SCHEMA_VERSION, SkillHead, SkillRecord, SkillStore, StoreError, new_etag, now_ms,
+    Page, SCHEMA_VERSION, SkillHead, SkillRecord, SkillStore, SkillSummary, StoreError, StoreStats,
+    new_etag, now_ms,
 };
 
 const META: TableDefinition<&str, u64> = TableDefinition::new("meta");
 const HEADS: TableDefinition<&str, &[u8]> = TableDefinition::new("heads");
-const REVISIONS: TableDefinition<(&str, u64), &[u8]> = TableDefinition::new("revisions");
+const ROWS: TableDefinition<(&str, u64), &[u8]> = TableDefinition::new("revision_rows");
+const BLOBS: TableDefinition<&str, &[u8]> = TableDefinition::new("blobs");
+const REFS: TableDefinition<&str, u64> = TableDefinition::new("blob_refs");
+/// Schema version 1: whole JSON records.
+const V1_REVISIONS: TableDefinition<(&str, u64), &[u8]> = TableDefinition::new("revisions");
 
 /// The embedded skill store (redb file).
 #[derive(Clone)]
@@ -69,8 +85,9 @@ pub const DEFAULT_CACHE_BYTES: usize = 64 * 1024 * 1024;
 
 impl EmbeddedStore {
     /// Opens (or creates) the store file at `path` with a page cache of
-    /// [`DEFAULT_CACHE_BYTES`]. Refuses a file written with a newer schema
-    /// version, or a file that is not a redb database.
+    /// [`DEFAULT_CACHE_BYTES`]. Migrates a file of an older schema version;
+    /// refuses a file written with a newer one, or a file that is not a redb
+    /// database.
     pub fn open(path: impl AsRef<Path>) -> Result<Self, StoreError> {
         Self::open_with_cache(path, DEFAULT_CACHE_BYTES)
     }
@@ -112,10 +129,21 @@ impl EmbeddedStore {
                         path.display()
                     )));
                 }
+                Some(1) => {
+                    drop(meta);
+                    let migrated = migrate_from_v1(&tx)?;
+                    tracing::info!(
+                        path = %path.display(),
+                        revisions = migrated,
+                        "migrated the store from schema version 1 to {SCHEMA_VERSION}"
+                    );
+                }
                 Some(_) => {}
             }
             tx.open_table(HEADS).map_err(internal)?;
-            tx.open_table(REVISIONS).map_err(internal)?;
+            tx.open_table(ROWS).map_err(internal)?;
+            tx.open_table(BLOBS).map_err(internal)?;
+            tx.open_table(REFS).map_err(internal)?;
         }
         tx.commit().map_err(internal)?;
         Ok(Self {
@@ -140,25 +168,177 @@ impl EmbeddedStore {
     }
 }
 
+/// Rewrites a schema-1 file (whole records) into rows and blobs, inside the
+/// caller's write transaction, and drops the old table. Returns the number of
+/// revisions moved.
+fn migrate_from_v1(tx: &redb::WriteTransaction) -> Result<u64, StoreError> {
+    let mut moved = 0;
+    {
+        let mut writer = Writer::open(tx)?;
+        let mut v1_heads = Vec::new();
+        for entry in writer.heads.iter().map_err(internal)? {
+            let (_, v) = entry.map_err(internal)?;
+            v1_heads.push(decode::<SkillHead>("schema-1 skill head", v.value())?);
+        }
+        let old = tx.open_table(V1_REVISIONS).map_err(internal)?;
+        for entry in old.iter().map_err(internal)? {
+            let (_, v) = entry.map_err(internal)?;
+            let record: SkillRecord = decode("schema-1 skill revision", v.value())?;
+            writer.insert_revision(&record)?;
+            moved += 1;
+        }
+        for head in v1_heads {
+            let row = read_row(&writer.rows, &head.id, head.revision)?.ok_or_else(|| {
+                StoreError::Internal(format!(
+                    "store is inconsistent: head of {} names missing revision {}",
+                    head.id, head.revision
+                ))
+            })?;
+            let mut summary = row.summary;
+            summary.aliases = head.aliases;
+            writer
+                .heads
+                .insert(head.id.as_str(), encode(&summary)?.as_slice())
+                .map_err(internal)?;
+        }
+        writer
+            .meta
+            .insert("schema_version", SCHEMA_VERSION as u64)
+            .map_err(internal)?;
+    }
+    tx.delete_table(V1_REVISIONS).map_err(internal)?;
+    Ok(moved)
+}
+
+/// The tables of a write transaction.
+struct Writer<'t> {
+    meta: redb::Table<'t, &'static str, u64>,
+    heads: redb::Table<'t, &'static str, &'static [u8]>,
+    rows: redb::Table<'t, (&'static str, u64), &'static [u8]>,
+    blobs: redb::Table<'t, &'static str, &'static [u8]>,
+    refs: redb::Table<'t, &'static str, u64>,
+}
+
+impl<'t> Writer<'t> {
+    fn open(tx: &'t redb::WriteTransaction) -> Result<Self, StoreError> {
+        Ok(Self {
+            meta: tx.open_table(META).map_err(internal)?,
+            heads: tx.open_table(HEADS).map_err(internal)?,
+            rows: tx.open_table(ROWS).map_err(internal)?,
+            blobs: tx.open_table(BLOBS).map_err(internal)?,
+            refs: tx.open_table(REFS).map_err(internal)?,
+        })
+    }
+
+    fn head(&self, id: &str) -> Result<Option<SkillSummary>, StoreError> {
+        read_head(&self.heads, id)
+    }
+
+    /// Stores `record` as a new row referencing its blobs (stored if new),
+    /// and makes it the head.
+    fn insert_revision(&mut self, record: &SkillRecord) -> Result<(), StoreError> {
+        let (row, blobs) = split(record)?;
+        for blob in &blobs {
+            self.add_ref(blob)?;
+        }
+        self.rows
+            .insert(
+                (record.id.as_str(), record.revision),
+                encode(&row)?.as_slice(),
+            )
+            .map_err(internal)?;
+        self.heads
+            .insert(record.id.as_str(), encode(&row.summary)?.as_slice())
+            .map_err(internal)?;
+        Ok(())
+    }
+
+    fn add_ref(&mut self, blob: &Blob) -> Result<(), StoreError> {
+        let refs = self
+            .refs
+            .get(blob.key.as_str())
+            .map_err(internal)?
+            .map(|g| g.value())
+            .unwrap_or(0);
+        if refs == 0 {
+            self.blobs
+                .insert(blob.key.as_str(), blob.bytes.as_slice())
+                .map_err(internal)?;
+            self.add_blob_bytes(blob.bytes.len() as i64)?;
+        }
+        self.refs
+            .insert(blob.key.as_str(), refs + 1)
+            .map_err(internal)?;
+        Ok(())
+    }
+
+    fn release(&mut self, key: &str) -> Result<(), StoreError> {
+        let refs = self
+            .refs
+            .get(key)
+            .map_err(internal)?
+            .map(|g| g.value())
+            .unwrap_or(0);
+        if refs > 1 {
+            self.refs.insert(key, refs - 1).map_err(internal)?;
+            return Ok(());
+        }
+        self.refs.remove(key).map_err(internal)?;
+        let len = self
+            .blobs
+            .remove(key)
+            .map_err(internal)?
+            .map(|g| g.value().len())
+            .unwrap_or(0);
+        self.add_blob_bytes(-(len as i64))
+    }
+
+    fn add_blob_bytes(&mut self, delta: i64) -> Result<(), StoreError> {
+        let now = self
+            .meta
+            .get("blob_bytes")
+            .map_err(internal)?
+            .map(|g| g.value())
+            .unwrap_or(0);
+        self.meta
+            .insert("blob_bytes", now.saturating_add_signed(delta))
+            .map_err(internal)?;
+        Ok(())
+    }
+}
+
 fn read_head(
     heads: &impl ReadableTable<&'static str, &'static [u8]>,
     id: &str,
-) -> Result<Option<SkillHead>, StoreError> {
+) -> Result<Option<SkillSummary>, StoreError> {
     match heads.get(id).map_err(internal)? {
         Some(g) => Ok(Some(decode("skill head", g.value())?)),
         None => Ok(None),
     }
 }
 
-fn read_revision(
-    revs: &impl ReadableTable<(&'static str, u64), &'static [u8]>,
+fn read_row(
+    rows: &impl ReadableTable<(&'static str, u64), &'static [u8]>,
     id: &str,
     revision: u64,
-) -> Result<Option<SkillRecord>, StoreError> {
-    match revs.get((id, revision)).map_err(internal)? {
+) -> Result<Option<RevisionRow>, StoreError> {
+    match rows.get((id, revision)).map_err(internal)? {
         Some(g) => Ok(Some(decode("skill revision", g.value())?)),
         None => Ok(None),
     }
+}
+
+fn read_blob(
+    blobs: &impl ReadableTable<&'static str, &'static [u8]>,
+    key: &str,
+) -> Result<Vec<u8>, StoreError> {
+    blobs
+        .get(key)
+        .map_err(internal)?
+        .map(|g| g.value().to_vec())
+        .ok_or_else(|| {
+            StoreError::Internal(format!("store is inconsistent: blob {key} is missing"))
+        })
 }
 
 fn not_found(id: &str) -> StoreError {
@@ -171,8 +351,8 @@ impl SkillStore for EmbeddedStore {
         self.blocking(move |db| {
             let tx = db.begin_write().map_err(internal)?;
             {
-                let mut heads = tx.open_table(HEADS).map_err(internal)?;
-                if heads.get(record.id.as_str()).map_err(internal)?.is_some() {
+                let mut w = Writer::open(&tx)?;
+                if w.head(&record.id)?.is_some() {
                     return Err(StoreError::AlreadyExists(record.id));
                 }
                 let now = now_ms();
@@ -180,15 +360,7 @@ impl SkillStore for EmbeddedStore {
                 record.etag = new_etag(1);
                 record.create_time_ms = now;
                 record.update_time_ms = now;
-                let mut revs = tx.open_table(REVISIONS).map_err(internal)?;
-                revs.insert((record.id.as_str(), 1), encode(&record)?.as_slice())
-                    .map_err(internal)?;
-                heads
-                    .insert(
-                        record.id.as_str(),
-                        encode(&SkillHead::of(&record))?.as_slice(),
-                    )
-                    .map_err(internal)?;
+                w.insert_revision(&record)?;
             }
             tx.commit().map_err(internal)?;
             Ok(record)
@@ -203,9 +375,16 @@ impl SkillStore for EmbeddedStore {
             let heads = tx.open_table(HEADS).map_err(internal)?;
             let head = read_head(&heads, &id)?.ok_or_else(|| not_found(&id))?;
             let rev = revision.unwrap_or(head.revision);
-            let revs = tx.open_table(REVISIONS).map_err(internal)?;
-            read_revision(&revs, &id, rev)?
-                .ok_or_else(|| StoreError::NotFound(format!("revision {rev} of skill {id}")))
+            let rows = tx.open_table(ROWS).map_err(internal)?;
+            let row = read_row(&rows, &id, rev)?
+                .ok_or_else(|| StoreError::NotFound(format!("revision {rev} of skill {id}")))?;
+            let blobs = tx.open_table(BLOBS).map_err(internal)?;
+            let demos = read_blob(&blobs, &row.demonstrations_blob)?;
+            let model = match &row.model_blob {
+                Some(k) => Some(read_blob(&blobs, k)?),
+                None => None,
+            };
+            assemble(row, &demos, model.as_deref())
         })
         .await
     }
@@ -215,7 +394,9 @@ impl SkillStore for EmbeddedStore {
         self.blocking(move |db| {
             let tx = db.begin_read().map_err(internal)?;
             let heads = tx.open_table(HEADS).map_err(internal)?;
-            read_head(&heads, &id)?.ok_or_else(|| not_found(&id))
+            read_head(&heads, &id)?
+                .map(|s| SkillHead::of_summary(&s))
+                .ok_or_else(|| not_found(&id))
         })
         .await
     }
@@ -224,7 +405,7 @@ impl SkillStore for EmbeddedStore {
         &self,
         page_size: usize,
         page_token: Option<&str>,
-    ) -> Result<Page<SkillRecord>, StoreError> {
+    ) -> Result<Page<SkillSummary>, StoreError> {
         let after = match page_token {
             None | Some("") => None,
             Some(t) => Some(
@@ -237,7 +418,6 @@ impl SkillStore for EmbeddedStore {
         self.blocking(move |db| {
             let tx = db.begin_read().map_err(internal)?;
             let heads = tx.open_table(HEADS).map_err(internal)?;
-            let revs = tx.open_table(REVISIONS).map_err(internal)?;
             let mut items = Vec::new();
             let mut more = false;
             let lower = match &after {
@@ -248,24 +428,15 @@ impl SkillStore for EmbeddedStore {
                 .range((lower, std::ops::Bound::Unbounded))
                 .map_err(internal)?;
             for entry in range {
-                let (k, v) = entry.map_err(internal)?;
+                let (_, v) = entry.map_err(internal)?;
                 if items.len() == page_size {
                     more = true;
                     break;
                 }
-                let head: SkillHead = decode("skill head", v.value())?;
-                let rec = read_revision(&revs, k.value(), head.revision)?.ok_or_else(|| {
-                    StoreError::Internal(format!(
-                        "store is inconsistent: head of {} names missing revision {}",
-                        head.id, head.revision
-                    ))
-                })?;
-                items.push(rec);
+                items.push(decode::<SkillSummary>("skill head", v.value())?);
             }
             let next_page_token = if more {
-                items
-                    .last()
-                    .map(|r: &SkillRecord| format!("s{}", hex(&r.id)))
+                items.last().map(|r| format!("s{}", hex(&r.id)))
             } else {
                 None
             };
@@ -282,7 +453,7 @@ impl SkillStore for EmbeddedStore {
         id: &str,
         page_size: usize,
         page_token: Option<&str>,
-    ) -> Result<Page<SkillRecord>, StoreError> {
+    ) -> Result<Page<SkillSummary>, StoreError> {
         let before: Option<u64> = match page_token {
             None | Some("") => None,
             Some(t) => Some(
@@ -297,14 +468,14 @@ impl SkillStore for EmbeddedStore {
             let tx = db.begin_read().map_err(internal)?;
             let heads = tx.open_table(HEADS).map_err(internal)?;
             let head = read_head(&heads, &id)?.ok_or_else(|| not_found(&id))?;
-            let revs = tx.open_table(REVISIONS).map_err(internal)?;
+            let rows = tx.open_table(ROWS).map_err(internal)?;
             let top = before.unwrap_or(head.revision + 1).min(head.revision + 1);
             let mut items = Vec::new();
             let mut rev = top;
             while rev > 1 && items.len() < page_size {
                 rev -= 1;
-                if let Some(r) = read_revision(&revs, &id, rev)? {
-                    items.push(r);
+                if let Some(r) = read_row(&rows, &id, rev)? {
+                    items.push(r.summary);
                 }
             }
             let next_page_token = if rev > 1 {
@@ -329,8 +500,8 @@ impl SkillStore for EmbeddedStore {
         self.blocking(move |db| {
             let tx = db.begin_write().map_err(internal)?;
             {
-                let mut heads = tx.open_table(HEADS).map_err(internal)?;
-                let head = read_head(&heads, &next.id)?.ok_or_else(|| not_found(&next.id))?;
+                let mut w = Writer::open(&tx)?;
+                let head = w.head(&next.id)?.ok_or_else(|| not_found(&next.id))?;
                 if let Some(e) = &expected
                     && *e != head.etag
                 {
@@ -351,12 +522,7 @@ impl SkillStore for EmbeddedStore {
                 next.etag = new_etag(next.revision);
                 next.create_time_ms = head.create_time_ms;
                 next.update_time_ms = now_ms();
-                let mut revs = tx.open_table(REVISIONS).map_err(internal)?;
-                revs.insert((next.id.as_str(), next.revision), encode(&next)?.as_slice())
-                    .map_err(internal)?;
-                heads
-                    .insert(next.id.as_str(), encode(&SkillHead::of(&next))?.as_slice())
-                    .map_err(internal)?;
+                w.insert_revision(&next)?;
             }
             tx.commit().map_err(internal)?;
             Ok(next)
@@ -370,8 +536,8 @@ impl SkillStore for EmbeddedStore {
         self.blocking(move |db| {
             let tx = db.begin_write().map_err(internal)?;
             {
-                let mut heads = tx.open_table(HEADS).map_err(internal)?;
-                let head = read_head(&heads, &id)?.ok_or_else(|| not_found(&id))?;
+                let mut w = Writer::open(&tx)?;
+                let head = w.head(&id)?.ok_or_else(|| not_found(&id))?;
                 if let Some(e) = &expected
                     && *e != head.etag
                 {
@@ -381,10 +547,18 @@ impl SkillStore for EmbeddedStore {
                         current: head.etag,
                     });
                 }
-                heads.remove(id.as_str()).map_err(internal)?;
-                let mut revs = tx.open_table(REVISIONS).map_err(internal)?;
+                w.heads.remove(id.as_str()).map_err(internal)?;
                 for rev in 1..=head.revision {
-                    revs.remove((id.as_str(), rev)).map_err(internal)?;
+                    let row = w
+                        .rows
+                        .remove((id.as_str(), rev))
+                        .map_err(internal)?
+                        .map(|g| decode::<RevisionRow>("skill revision", g.value()));
+                    if let Some(row) = row {
+                        for key in row?.blob_keys() {
+                            w.release(key)?;
+                        }
+                    }
                 }
             }
             tx.commit().map_err(internal)?;
@@ -398,6 +572,36 @@ impl SkillStore for EmbeddedStore {
             let tx = db.begin_read().map_err(internal)?;
             tx.open_table(HEADS).map_err(internal)?;
             Ok(())
+        })
+        .await
+    }
+
+    async fn stats(&self) -> Result<StoreStats, StoreError> {
+        self.blocking(|db| {
+            let tx = db.begin_read().map_err(internal)?;
+            let meta = tx.open_table(META).map_err(internal)?;
+            Ok(StoreStats {
+                skills: tx
+                    .open_table(HEADS)
+                    .map_err(internal)?
+                    .len()
+                    .map_err(internal)?,
+                revisions: tx
+                    .open_table(ROWS)
+                    .map_err(internal)?
+                    .len()
+                    .map_err(internal)?,
+                blobs: tx
+                    .open_table(BLOBS)
+                    .map_err(internal)?
+                    .len()
+                    .map_err(internal)?,
+                blob_bytes: meta
+                    .get("blob_bytes")
+                    .map_err(internal)?
+                    .map(|g| g.value())
+                    .unwrap_or(0),
+            })
         })
         .await
     }
@@ -435,63 +639,11 @@ mod tests {
     }
 
     #[test]
-    fn revisions_etags_and_cas() {
+    fn keeps_the_store_semantics() {
         let dir = tempfile::tempdir().unwrap();
         rt().block_on(async {
-            let s = EmbeddedStore::open(dir.path().join("s.redb")).unwrap();
-            let r1 = s.create(rec("a", "one")).await.unwrap();
-            assert_eq!(r1.revision, 1);
-            assert!(matches!(
-                s.create(rec("a", "x")).await,
-                Err(StoreError::AlreadyExists(_))
-            ));
-            let mut n = r1.clone();
-            n.description = "two".into();
-            let r2 = s.put(n.clone(), Some(&r1.etag)).await.unwrap();
-            assert_eq!((r2.revision, r2.create_time_ms), (2, r1.create_time_ms));
-            assert_ne!(r2.etag, r1.etag);
-            // Same base again: lost update refused, with or without etag.
-            assert!(matches!(
-                s.put(n.clone(), None).await,
-                Err(StoreError::Aborted { .. })
-            ));
-            let mut n2 = r2.clone();
-            n2.description = "three".into();
-            assert!(matches!(
-                s.put(n2.clone(), Some(&r1.etag)).await,
-                Err(StoreError::Aborted { .. })
-            ));
-            assert_eq!(s.get("a", None).await.unwrap(), r2);
-            assert_eq!(s.get("a", Some(1)).await.unwrap(), r1);
-            assert!(matches!(
-                s.get("a", Some(3)).await,
-                Err(StoreError::NotFound(_))
-            ));
-            assert_eq!(s.head("a").await.unwrap(), SkillHead::of(&r2));
-            let revs = s.revisions("a", 1, None).await.unwrap();
-            assert_eq!(revs.items, vec![r2.clone()]);
-            let revs2 = s
-                .revisions("a", 1, revs.next_page_token.as_deref())
-                .await
-                .unwrap();
-            assert_eq!(
-                (revs2.items, revs2.next_page_token),
-                (vec![r1.clone()], None)
-            );
-            assert!(matches!(
-                s.delete("a", Some(&r1.etag)).await,
-                Err(StoreError::Aborted { .. })
-            ));
-            s.delete("a", Some(&r2.etag)).await.unwrap();
-            assert!(matches!(
-                s.get("a", None).await,
-                Err(StoreError::NotFound(_))
-            ));
-            assert!(matches!(
-                s.list(10, Some("zz")).await,
-                Err(StoreError::InvalidArgument(_))
-            ));
-            s.ping().await.unwrap();
+            let s = Arc::new(EmbeddedStore::open(dir.path().join("s.redb")).unwrap());
+            crate::conformance::run(s.clone(), s).await;
         });
     }
 
@@ -514,7 +666,7 @@ mod tests {
             assert_eq!(s.get("b", None).await.unwrap(), b);
             assert_eq!(s.head("b").await.unwrap().aliases.get("prod"), Some(&1));
             let page = s.list(10, None).await.unwrap();
-            assert_eq!(page.items, vec![a, b]);
+            assert_eq!(page.items, vec![a.summary(), b.summary()]);
         });
     }
 
@@ -634,7 +786,7 @@ mod tests {
                                 all.extend(p.items);
                                 match p.next_page_token { Some(t) => token = Some(t), None => break }
                             }
-                            let want: Vec<SkillRecord> = model.values().map(|v| v.last().unwrap().clone()).collect();
+                            let want: Vec<SkillSummary> = model.values().map(|v| v.last().unwrap().summary()).collect();
                             prop_assert_eq!(all, want);
                         }
                     }

@@ -7,12 +7,14 @@
 #![warn(missing_docs)]
 #![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used))]
 
+pub mod conformance;
 pub mod embedded;
+mod layout;
 pub mod postgres;
 pub mod postgres_tls;
 
 use async_trait::async_trait;
-use lfd_learn::{Demonstration, TrainedModel};
+use lfd_learn::{Demonstration, TrainedModel, TrainingReport};
 use serde::{Deserialize, Serialize};
 
 /// Where a skill's demonstrations are expressed and which robot it is taught on.
@@ -66,6 +68,79 @@ pub struct SkillRecord {
     pub aliases: std::collections::BTreeMap<String, u64>,
 }
 
+impl SkillRecord {
+    /// Everything but the demonstrations and the model: what listings show.
+    pub fn summary(&self) -> SkillSummary {
+        SkillSummary {
+            id: self.id.clone(),
+            revision: self.revision,
+            etag: self.etag.clone(),
+            create_time_ms: self.create_time_ms,
+            update_time_ms: self.update_time_ms,
+            description: self.description.clone(),
+            dimension: self.dimension,
+            robot: self.robot.clone(),
+            demonstrations: self.demonstrations.len(),
+            samples: self.demonstrations.iter().map(|d| d.demo.len()).sum(),
+            report: self.model.as_ref().map(|m| m.report.clone()),
+            train_seconds: self.train_seconds,
+            aliases: self.aliases.clone(),
+        }
+    }
+}
+
+/// One revision without its demonstrations and model: a few hundred bytes,
+/// what [`SkillStore::list`] and [`SkillStore::revisions`] return.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SkillSummary {
+    /// Skill id.
+    pub id: String,
+    /// Revision, from 1.
+    pub revision: u64,
+    /// Etag of this revision.
+    pub etag: String,
+    /// Creation time of the skill, ms since the Unix epoch.
+    pub create_time_ms: i64,
+    /// Time of this revision, ms since the Unix epoch.
+    pub update_time_ms: i64,
+    /// Free text.
+    pub description: String,
+    /// Spatial dimension (2 or 3).
+    pub dimension: usize,
+    /// Robot binding.
+    pub robot: Option<RobotBinding>,
+    /// Number of demonstrations.
+    pub demonstrations: usize,
+    /// Samples over all demonstrations.
+    pub samples: usize,
+    /// Training report of the model, if trained.
+    pub report: Option<TrainingReport>,
+    /// Training wall time, seconds.
+    pub train_seconds: f64,
+    /// Aliases -> revision.
+    pub aliases: std::collections::BTreeMap<String, u64>,
+}
+
+impl SkillSummary {
+    /// Whether the revision has a model.
+    pub fn trained(&self) -> bool {
+        self.report.is_some()
+    }
+}
+
+/// What a store holds, for benchmarks, tests and operators.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct StoreStats {
+    /// Skills.
+    pub skills: u64,
+    /// Revisions over all skills.
+    pub revisions: u64,
+    /// Distinct blobs (demonstration sets and models).
+    pub blobs: u64,
+    /// Bytes of those blobs.
+    pub blob_bytes: u64,
+}
+
 /// What can go wrong in the store.
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
@@ -98,9 +173,12 @@ pub enum StoreError {
     InvalidArgument(String),
 }
 
-/// Version of the stored record encoding. Backends store it and refuse to open
-/// data written with a newer version.
-pub const SCHEMA_VERSION: u32 = 1;
+/// Version of the stored layout. Backends store it, migrate data written with
+/// an older version when they open it, and refuse data of a newer one.
+///
+/// - 1: every revision one JSON record with its demonstrations and model.
+/// - 2: rows and content-addressed blobs ([`layout`](crate::layout) module).
+pub const SCHEMA_VERSION: u32 = 2;
 
 /// The cheap-to-read head of a skill: what the latest revision is, without its
 /// demonstrations or model. Used to resolve `skills/x` and `skills/x@alias` to
@@ -129,6 +207,17 @@ impl SkillHead {
             etag: record.etag.clone(),
             create_time_ms: record.create_time_ms,
             aliases: record.aliases.clone(),
+        }
+    }
+
+    /// The head of the latest revision's summary.
+    pub fn of_summary(summary: &SkillSummary) -> Self {
+        Self {
+            id: summary.id.clone(),
+            revision: summary.revision,
+            etag: summary.etag.clone(),
+            create_time_ms: summary.create_time_ms,
+            aliases: summary.aliases.clone(),
         }
     }
 }
@@ -176,19 +265,19 @@ pub trait SkillStore: Send + Sync + 'static {
     async fn create(&self, record: SkillRecord) -> Result<SkillRecord, StoreError>;
     /// Reads a revision (None = latest).
     async fn get(&self, id: &str, revision: Option<u64>) -> Result<SkillRecord, StoreError>;
-    /// Lists the latest revisions in id order.
+    /// Lists the latest revisions in id order (summaries: no blob is read).
     async fn list(
         &self,
         page_size: usize,
         page_token: Option<&str>,
-    ) -> Result<Page<SkillRecord>, StoreError>;
-    /// Lists revisions of one skill, newest first.
+    ) -> Result<Page<SkillSummary>, StoreError>;
+    /// Lists revisions of one skill, newest first (summaries).
     async fn revisions(
         &self,
         id: &str,
         page_size: usize,
         page_token: Option<&str>,
-    ) -> Result<Page<SkillRecord>, StoreError>;
+    ) -> Result<Page<SkillSummary>, StoreError>;
     /// Writes a new revision: `next` is the full new content (its revision,
     /// etag and update time are set by the store). Refused with `Aborted` if
     /// `expected_etag` is given and stale, or if the latest revision is no
@@ -202,6 +291,8 @@ pub trait SkillStore: Send + Sync + 'static {
     async fn delete(&self, id: &str, expected_etag: Option<&str>) -> Result<(), StoreError>;
     /// Whether the backend is reachable now (health checks).
     async fn ping(&self) -> Result<(), StoreError>;
+    /// Counts of skills, revisions and blobs.
+    async fn stats(&self) -> Result<StoreStats, StoreError>;
     /// The head of a skill (latest revision number, etag, aliases), without
     /// reading demonstrations or the model. The default reads the latest
     /// record; backends should override it with a cheap lookup.

@@ -4,15 +4,25 @@
 //! revision; a write whose expected etag (or base revision) is stale is refused
 //! with [`StoreError::Aborted`] and changes nothing.
 //!
-//! # Schema
+//! # Schema (version 2)
+//!
+//! Laid out as the [`layout`](crate::layout) module describes:
 //!
 //! ```sql
 //! lfd_skills(id TEXT COLLATE "C" PRIMARY KEY, latest_revision BIGINT, etag TEXT,
-//!            create_time_ms BIGINT, update_time_ms BIGINT, aliases JSONB)
+//!            create_time_ms BIGINT, update_time_ms BIGINT,
+//!            summary JSONB)                -- of the latest revision: what listings read
 //! lfd_skill_revisions(id TEXT COLLATE "C" REFERENCES lfd_skills ON DELETE CASCADE,
-//!                     revision BIGINT, etag TEXT, record JSONB, PRIMARY KEY (id, revision))
+//!                     revision BIGINT, etag TEXT, summary JSONB,
+//!                     demonstrations_blob TEXT REFERENCES lfd_blobs,
+//!                     model_blob TEXT REFERENCES lfd_blobs,
+//!                     PRIMARY KEY (id, revision))
+//! lfd_blobs(key TEXT COLLATE "C" PRIMARY KEY, bytes BYTEA, refs BIGINT)
 //! lfd_schema_migrations(version INT PRIMARY KEY, applied_at TIMESTAMPTZ)
 //! ```
+//!
+//! Migration 2 moves a schema-1 database (`lfd_skill_revisions.record`, a
+//! whole JSON record per revision) to this layout in one transaction.
 //!
 //! # Concurrency
 //!
@@ -43,15 +53,23 @@ use async_trait::async_trait;
 use deadpool_postgres::{Manager, ManagerConfig, Pool, PoolError, RecyclingMethod, Runtime};
 use tokio_postgres::error::SqlState;
 
-use crate::{Page, SkillHead, SkillRecord, SkillStore, StoreError, new_etag, now_ms};
+use deadpool_postgres::GenericClient;
+
+use crate::layout::{Blob, RevisionRow, assemble, split};
+use crate::{
+    Page, SkillHead, SkillRecord, SkillStore, SkillSummary, StoreError, StoreStats, new_etag,
+    now_ms,
+};
 
 /// Key of the advisory lock held while applying migrations (`"lfdmigr"` in ASCII).
 const MIGRATION_LOCK_KEY: i64 = 0x006c_6664_6d69_6772;
 
-/// Versioned migrations, applied in order, each once.
-const MIGRATIONS: &[(i32, &str)] = &[(
-    1,
-    r#"
+/// Versioned migrations, applied in order, each once, all pending ones in
+/// one transaction: `(version, SQL before the data step, data step, SQL after)`.
+const MIGRATIONS: &[(i32, &str, DataStep, &str)] = &[
+    (
+        1,
+        r#"
 CREATE TABLE lfd_skills (
     id              TEXT COLLATE "C" PRIMARY KEY,
     latest_revision BIGINT NOT NULL CHECK (latest_revision >= 1),
@@ -68,7 +86,45 @@ CREATE TABLE lfd_skill_revisions (
     PRIMARY KEY (id, revision)
 );
 "#,
-)];
+        DataStep::None,
+        "",
+    ),
+    (
+        2,
+        r#"
+CREATE TABLE lfd_blobs (
+    key   TEXT COLLATE "C" PRIMARY KEY,
+    bytes BYTEA  NOT NULL,
+    refs  BIGINT NOT NULL CHECK (refs >= 0)
+);
+ALTER TABLE lfd_skills ADD COLUMN summary JSONB;
+ALTER TABLE lfd_skill_revisions
+    ADD COLUMN summary JSONB,
+    ADD COLUMN demonstrations_blob TEXT COLLATE "C" REFERENCES lfd_blobs (key),
+    ADD COLUMN model_blob TEXT COLLATE "C" REFERENCES lfd_blobs (key);
+"#,
+        DataStep::SplitRecords,
+        r#"
+UPDATE lfd_skills s SET summary = jsonb_set(r.summary, '{aliases}', s.aliases)
+    FROM lfd_skill_revisions r WHERE r.id = s.id AND r.revision = s.latest_revision;
+ALTER TABLE lfd_skill_revisions DROP COLUMN record,
+    ALTER COLUMN summary SET NOT NULL,
+    ALTER COLUMN demonstrations_blob SET NOT NULL;
+ALTER TABLE lfd_skills DROP COLUMN aliases, ALTER COLUMN summary SET NOT NULL;
+"#,
+    ),
+];
+
+/// A migration's step in Rust, between its two SQL parts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum DataStep {
+    None,
+    /// Schema 1 -> 2: every whole record into its row and blobs.
+    SplitRecords,
+}
+
+/// Revisions moved per batch by [`DataStep::SplitRecords`].
+const MIGRATION_BATCH: i64 = 64;
 
 /// Tuning of the backend. [`PostgresOptions::default`] suits a server.
 #[derive(Debug, Clone)]
@@ -199,20 +255,82 @@ fn describe(e: &OpError) -> String {
 
 use crate::token::{bad_token, hex, unhex};
 
-fn encode_aliases(record: &SkillRecord) -> Result<String, StoreError> {
-    serde_json::to_string(&record.aliases).map_err(|e| {
-        StoreError::Internal(format!("cannot encode aliases of skill {}: {e}", record.id))
-    })
+fn encode_summary(summary: &SkillSummary) -> Result<String, StoreError> {
+    serde_json::to_string(summary)
+        .map_err(|e| StoreError::Internal(format!("cannot encode skill {}: {e}", summary.id)))
 }
 
-fn encode(record: &SkillRecord) -> Result<String, StoreError> {
-    serde_json::to_string(record)
-        .map_err(|e| StoreError::Internal(format!("cannot encode skill {}: {e}", record.id)))
-}
-
-fn decode(text: &str) -> Result<SkillRecord, StoreError> {
+fn decode_summary(text: &str) -> Result<SkillSummary, StoreError> {
     serde_json::from_str(text)
-        .map_err(|e| StoreError::Internal(format!("corrupt skill record in PostgreSQL: {e}")))
+        .map_err(|e| StoreError::Internal(format!("corrupt skill summary in PostgreSQL: {e}")))
+}
+
+/// Columns of a whole revision, in the order [`record_of`] reads them.
+const REVISION_COLUMNS: &str =
+    "r.summary::text, r.demonstrations_blob, r.model_blob, d.bytes, m.bytes
+     FROM lfd_skill_revisions r
+     JOIN lfd_blobs d ON d.key = r.demonstrations_blob
+     LEFT JOIN lfd_blobs m ON m.key = r.model_blob";
+
+/// A whole revision from a row of [`REVISION_COLUMNS`].
+fn record_of(row: &tokio_postgres::Row) -> Result<SkillRecord, StoreError> {
+    let stored = RevisionRow {
+        summary: decode_summary(row.get(0))?,
+        demonstrations_blob: row.get(1),
+        model_blob: row.get(2),
+    };
+    let demos: &[u8] = row.get(3);
+    let model: Option<&[u8]> = row.get(4);
+    assemble(stored, demos, model)
+}
+
+/// Stores a revision's blobs (each once) and counts the new reference.
+/// Keys are taken in sorted order, so concurrent writers lock blob rows in
+/// the same order.
+async fn add_refs(tx: &impl GenericClient, blobs: &mut [Blob]) -> Result<(), OpError> {
+    blobs.sort_by(|a, b| a.key.cmp(&b.key));
+    for blob in blobs.iter() {
+        let bumped = tx
+            .execute(
+                "UPDATE lfd_blobs SET refs = refs + 1 WHERE key = $1",
+                &[&blob.key],
+            )
+            .await?;
+        if bumped == 0 {
+            tx.execute(
+                "INSERT INTO lfd_blobs (key, bytes, refs) VALUES ($1, $2, 1)
+                 ON CONFLICT (key) DO UPDATE SET refs = lfd_blobs.refs + 1",
+                &[&blob.key, &blob.bytes],
+            )
+            .await?;
+        }
+    }
+    Ok(())
+}
+
+/// Inserts the row of `record` (revision, etag and times already set) after
+/// storing its blobs; returns its summary.
+async fn insert_revision(
+    tx: &impl GenericClient,
+    record: &SkillRecord,
+) -> Result<SkillSummary, OpError> {
+    let (row, mut blobs) = split(record)?;
+    add_refs(tx, &mut blobs).await?;
+    let revision = to_i64(record.revision)?;
+    tx.execute(
+        "INSERT INTO lfd_skill_revisions (id, revision, etag, summary, demonstrations_blob, model_blob)
+         VALUES ($1, $2, $3, $4::text::jsonb, $5, $6)",
+        &[
+            &record.id,
+            &revision,
+            &record.etag,
+            &encode_summary(&row.summary)?,
+            &row.demonstrations_blob,
+            &row.model_blob,
+        ],
+    )
+    .await?;
+    Ok(row.summary)
 }
 
 fn to_i64(rev: u64) -> Result<i64, StoreError> {
@@ -375,11 +493,22 @@ impl PostgresStore {
             .into());
         }
         let mut applied = 0;
-        for (version, sql) in MIGRATIONS {
+        for (version, before, step, after) in MIGRATIONS {
             if done.contains(version) {
                 continue;
             }
-            tx.batch_execute(sql).await?;
+            tx.batch_execute(before).await?;
+            match step {
+                DataStep::None => {}
+                DataStep::SplitRecords => {
+                    let moved = split_records(&tx).await?;
+                    tracing::info!(
+                        revisions = moved,
+                        "moved schema-1 revisions to rows and blobs"
+                    );
+                }
+            }
+            tx.batch_execute(after).await?;
             tx.execute(
                 "INSERT INTO lfd_schema_migrations (version) VALUES ($1)",
                 &[version],
@@ -428,11 +557,16 @@ impl PostgresStore {
         let mut client = self.pool.get().await?;
         let tx = client.transaction().await?;
         let now = now_ms();
+        let mut stored = record.clone();
+        stored.revision = 1;
+        stored.etag = etag.to_string();
+        stored.create_time_ms = now;
+        stored.update_time_ms = now;
         let inserted = tx
             .execute(
-                "INSERT INTO lfd_skills (id, latest_revision, etag, create_time_ms, update_time_ms, aliases)
+                "INSERT INTO lfd_skills (id, latest_revision, etag, create_time_ms, update_time_ms, summary)
                  VALUES ($1, 1, $2, $3, $3, $4::text::jsonb) ON CONFLICT (id) DO NOTHING",
-                &[&record.id, &etag, &now, &encode_aliases(record)?],
+                &[&record.id, &etag, &now, &encode_summary(&stored.summary())?],
             )
             .await?;
         if inserted == 0 {
@@ -440,26 +574,19 @@ impl PostgresStore {
                 // An earlier attempt may have committed before its connection died.
                 let row = tx
                     .query_opt(
-                        "SELECT record::text FROM lfd_skill_revisions WHERE id = $1 AND revision = 1 AND etag = $2",
+                        &format!(
+                            "SELECT {REVISION_COLUMNS} WHERE r.id = $1 AND r.revision = 1 AND r.etag = $2"
+                        ),
                         &[&record.id, &etag],
                     )
                     .await?;
                 if let Some(row) = row {
-                    return Ok(decode(row.get(0))?);
+                    return Ok(record_of(&row)?);
                 }
             }
             return Err(StoreError::AlreadyExists(record.id.clone()).into());
         }
-        let mut stored = record.clone();
-        stored.revision = 1;
-        stored.etag = etag.to_string();
-        stored.create_time_ms = now;
-        stored.update_time_ms = now;
-        tx.execute(
-            "INSERT INTO lfd_skill_revisions (id, revision, etag, record) VALUES ($1, 1, $2, $3::text::jsonb)",
-            &[&stored.id, &etag, &encode(&stored)?],
-        )
-        .await?;
+        insert_revision(&tx, &stored).await?;
         tx.commit().await?;
         Ok(stored)
     }
@@ -470,9 +597,11 @@ impl PostgresStore {
             None => {
                 client
                     .query_opt(
-                        "SELECT r.record::text FROM lfd_skills s
-                         JOIN lfd_skill_revisions r ON r.id = s.id AND r.revision = s.latest_revision
-                         WHERE s.id = $1",
+                        &format!(
+                            "SELECT {REVISION_COLUMNS}
+                             JOIN lfd_skills s ON s.id = r.id AND s.latest_revision = r.revision
+                             WHERE r.id = $1"
+                        ),
                         &[&id],
                     )
                     .await?
@@ -481,14 +610,14 @@ impl PostgresStore {
                 let rev = to_i64(rev)?;
                 client
                     .query_opt(
-                        "SELECT record::text FROM lfd_skill_revisions WHERE id = $1 AND revision = $2",
+                        &format!("SELECT {REVISION_COLUMNS} WHERE r.id = $1 AND r.revision = $2"),
                         &[&id, &rev],
                     )
                     .await?
             }
         };
         match row {
-            Some(row) => Ok(decode(row.get(0))?),
+            Some(row) => Ok(record_of(&row)?),
             None => Err(StoreError::NotFound(match revision {
                 None => format!("skill {id}"),
                 Some(rev) => format!("revision {rev} of skill {id}"),
@@ -500,41 +629,26 @@ impl PostgresStore {
     async fn try_head(&self, id: &str) -> Result<SkillHead, OpError> {
         let client = self.pool.get().await?;
         let row = client
-            .query_opt(
-                "SELECT latest_revision, etag, create_time_ms, aliases::text FROM lfd_skills WHERE id = $1",
-                &[&id],
-            )
+            .query_opt("SELECT summary::text FROM lfd_skills WHERE id = $1", &[&id])
             .await?;
         let Some(row) = row else {
             return Err(StoreError::NotFound(format!("skill {id}")).into());
         };
-        let revision: i64 = row.get(0);
-        let aliases: &str = row.get(3);
-        Ok(SkillHead {
-            id: id.to_string(),
-            revision: revision as u64,
-            etag: row.get(1),
-            create_time_ms: row.get(2),
-            aliases: serde_json::from_str(aliases).map_err(|e| {
-                StoreError::Internal(format!("corrupt aliases of skill {id} in PostgreSQL: {e}"))
-            })?,
-        })
+        Ok(SkillHead::of_summary(&decode_summary(row.get(0))?))
     }
 
-    async fn try_list(&self, page_size: usize, after: &str) -> Result<Page<SkillRecord>, OpError> {
+    async fn try_list(&self, page_size: usize, after: &str) -> Result<Page<SkillSummary>, OpError> {
         let client = self.pool.get().await?;
         let limit = page_size.max(1) as i64 + 1;
         let rows = client
             .query(
-                "SELECT r.record::text FROM lfd_skills s
-                 JOIN lfd_skill_revisions r ON r.id = s.id AND r.revision = s.latest_revision
-                 WHERE s.id > $1 ORDER BY s.id LIMIT $2",
+                "SELECT summary::text FROM lfd_skills WHERE id > $1 ORDER BY id LIMIT $2",
                 &[&after, &limit],
             )
             .await?;
         let mut items = rows
             .iter()
-            .map(|r| decode(r.get(0)))
+            .map(|r| decode_summary(r.get(0)))
             .collect::<Result<Vec<_>, _>>()?;
         let next_page_token = if items.len() > page_size.max(1) {
             items.truncate(page_size.max(1));
@@ -553,7 +667,7 @@ impl PostgresStore {
         id: &str,
         page_size: usize,
         below: i64,
-    ) -> Result<Page<SkillRecord>, OpError> {
+    ) -> Result<Page<SkillSummary>, OpError> {
         let client = self.pool.get().await?;
         let exists = client
             .query_opt("SELECT 1 FROM lfd_skills WHERE id = $1", &[&id])
@@ -564,14 +678,14 @@ impl PostgresStore {
         let limit = page_size.max(1) as i64 + 1;
         let rows = client
             .query(
-                "SELECT record::text FROM lfd_skill_revisions WHERE id = $1 AND revision < $2
+                "SELECT summary::text FROM lfd_skill_revisions WHERE id = $1 AND revision < $2
                  ORDER BY revision DESC LIMIT $3",
                 &[&id, &below, &limit],
             )
             .await?;
         let mut items = rows
             .iter()
-            .map(|r| decode(r.get(0)))
+            .map(|r| decode_summary(r.get(0)))
             .collect::<Result<Vec<_>, _>>()?;
         let next_page_token = if items.len() > page_size.max(1) {
             items.truncate(page_size.max(1));
@@ -599,12 +713,14 @@ impl PostgresStore {
             // An earlier attempt may have committed before its connection died.
             let row = tx
                 .query_opt(
-                    "SELECT record::text FROM lfd_skill_revisions WHERE id = $1 AND revision = $2 AND etag = $3",
+                    &format!(
+                        "SELECT {REVISION_COLUMNS} WHERE r.id = $1 AND r.revision = $2 AND r.etag = $3"
+                    ),
                     &[&next.id, &(base + 1), &etag],
                 )
                 .await?;
             if let Some(row) = row {
-                return Ok(decode(row.get(0))?);
+                return Ok(record_of(&row)?);
             }
         }
         let head = tx
@@ -643,15 +759,11 @@ impl PostgresStore {
         stored.etag = etag.to_string();
         stored.create_time_ms = create_time_ms;
         stored.update_time_ms = now;
-        tx.execute(
-            "INSERT INTO lfd_skill_revisions (id, revision, etag, record) VALUES ($1, $2, $3, $4::text::jsonb)",
-            &[&stored.id, &(base + 1), &etag, &encode(&stored)?],
-        )
-        .await?;
+        let summary = insert_revision(&tx, &stored).await?;
         let moved = tx
             .execute(
                 "UPDATE lfd_skills SET latest_revision = $2, etag = $3, update_time_ms = $4,
-                     aliases = $6::text::jsonb
+                     summary = $6::text::jsonb
                  WHERE id = $1 AND latest_revision = $5",
                 &[
                     &stored.id,
@@ -659,7 +771,7 @@ impl PostgresStore {
                     &etag,
                     &now,
                     &base,
-                    &encode_aliases(&stored)?,
+                    &encode_summary(&summary)?,
                 ],
             )
             .await?;
@@ -708,10 +820,100 @@ impl PostgresStore {
             }
             .into());
         }
+        // References per blob, in key order (the lock order of writers).
+        let refs = tx
+            .query(
+                "SELECT key, COUNT(*) FROM (
+                     SELECT demonstrations_blob AS key FROM lfd_skill_revisions WHERE id = $1
+                     UNION ALL
+                     SELECT model_blob FROM lfd_skill_revisions WHERE id = $1 AND model_blob IS NOT NULL
+                 ) k GROUP BY key ORDER BY key",
+                &[&id],
+            )
+            .await?;
         tx.execute("DELETE FROM lfd_skills WHERE id = $1", &[&id])
             .await?;
+        for r in &refs {
+            let key: String = r.get(0);
+            let n: i64 = r.get(1);
+            tx.execute(
+                "UPDATE lfd_blobs SET refs = refs - $2 WHERE key = $1",
+                &[&key, &n],
+            )
+            .await?;
+        }
+        let keys: Vec<String> = refs.iter().map(|r| r.get(0)).collect();
+        tx.execute(
+            "DELETE FROM lfd_blobs WHERE key = ANY($1) AND refs <= 0",
+            &[&keys],
+        )
+        .await?;
         tx.commit().await?;
         Ok(())
+    }
+
+    async fn try_stats(&self) -> Result<StoreStats, OpError> {
+        let client = self.pool.get().await?;
+        let row = client
+            .query_one(
+                "SELECT (SELECT COUNT(*) FROM lfd_skills),
+                        (SELECT COUNT(*) FROM lfd_skill_revisions),
+                        COUNT(*), COALESCE(SUM(octet_length(bytes)), 0)::bigint
+                 FROM lfd_blobs",
+                &[],
+            )
+            .await?;
+        let n = |i: usize| row.get::<_, i64>(i).max(0) as u64;
+        Ok(StoreStats {
+            skills: n(0),
+            revisions: n(1),
+            blobs: n(2),
+            blob_bytes: n(3),
+        })
+    }
+}
+
+/// Migration 2's data step: every schema-1 record into its row and blobs,
+/// in batches (keyset pagination, so memory stays at one batch).
+async fn split_records(tx: &impl GenericClient) -> Result<u64, OpError> {
+    let mut moved = 0;
+    let (mut after_id, mut after_rev) = (String::new(), 0i64);
+    loop {
+        let rows = tx
+            .query(
+                "SELECT id, revision, record::text FROM lfd_skill_revisions
+                 WHERE (id, revision) > ($1, $2) ORDER BY id, revision LIMIT $3",
+                &[&after_id, &after_rev, &MIGRATION_BATCH],
+            )
+            .await?;
+        if rows.is_empty() {
+            return Ok(moved);
+        }
+        for row in &rows {
+            let (id, revision): (String, i64) = (row.get(0), row.get(1));
+            let record: SkillRecord = serde_json::from_str(row.get(2)).map_err(|e| {
+                StoreError::Internal(format!(
+                    "corrupt schema-1 record of revision {revision} of skill {id} in PostgreSQL: {e}"
+                ))
+            })?;
+            let (stored, mut blobs) = split(&record)?;
+            add_refs(tx, &mut blobs).await?;
+            tx.execute(
+                "UPDATE lfd_skill_revisions SET summary = $3::text::jsonb,
+                     demonstrations_blob = $4, model_blob = $5
+                 WHERE id = $1 AND revision = $2",
+                &[
+                    &id,
+                    &revision,
+                    &encode_summary(&stored.summary)?,
+                    &stored.demonstrations_blob,
+                    &stored.model_blob,
+                ],
+            )
+            .await?;
+            moved += 1;
+            (after_id, after_rev) = (id, revision);
+        }
     }
 }
 
@@ -744,7 +946,7 @@ impl SkillStore for PostgresStore {
         &self,
         page_size: usize,
         page_token: Option<&str>,
-    ) -> Result<Page<SkillRecord>, StoreError> {
+    ) -> Result<Page<SkillSummary>, StoreError> {
         self.ensure_migrated().await?;
         let after = match page_token {
             None | Some("") => String::new(),
@@ -767,7 +969,7 @@ impl SkillStore for PostgresStore {
         id: &str,
         page_size: usize,
         page_token: Option<&str>,
-    ) -> Result<Page<SkillRecord>, StoreError> {
+    ) -> Result<Page<SkillSummary>, StoreError> {
         self.ensure_migrated().await?;
         let below = match page_token.filter(|t| !t.is_empty()) {
             None => i64::MAX,
@@ -827,6 +1029,17 @@ impl SkillStore for PostgresStore {
         }
     }
 
+    async fn stats(&self) -> Result<StoreStats, StoreError> {
+        self.ensure_migrated().await?;
+        let mut retry = Retry::new("stats", &self.options);
+        loop {
+            match self.try_stats().await {
+                Ok(r) => return Ok(r),
+                Err(e) => retry.failed(e).await?,
+            }
+        }
+    }
+
     async fn ping(&self) -> Result<(), StoreError> {
         self.ensure_migrated().await?;
         let attempt = async {
@@ -877,6 +1090,11 @@ mod tests {
     #[test]
     fn migrations_are_numbered_in_order() {
         let versions: Vec<i32> = MIGRATIONS.iter().map(|m| m.0).collect();
+        assert_eq!(
+            *versions.last().unwrap() as u32,
+            crate::SCHEMA_VERSION,
+            "the newest migration is the crate's schema version"
+        );
         assert!(versions.windows(2).all(|w| w[0] < w[1]));
         assert_eq!(versions[0], 1);
     }

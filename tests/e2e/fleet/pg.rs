@@ -116,7 +116,7 @@ impl PgHarness {
 
     /// Writes `text` to `name` in the cluster directory, owned by the
     /// server's user, with `mode`.
-    fn write_owned(&self, name: &str, text: &str, mode: u32) {
+    pub fn write_owned(&self, name: &str, text: &str, mode: u32) {
         use std::os::unix::fs::PermissionsExt;
         let p = self.dir.path().join(name);
         std::fs::write(&p, text).unwrap();
@@ -134,7 +134,9 @@ impl PgHarness {
         self.dir.path().join("data")
     }
 
-    fn run(&self, tool: &str, args: &[&str]) -> std::process::Output {
+    /// Runs one of the cluster's tools (as `postgres` when the tests run as
+    /// root) in the cluster directory; panics with its output on failure.
+    pub fn run(&self, tool: &str, args: &[&str]) -> std::process::Output {
         let exe = self.bin.join(tool);
         let mut cmd = if self.as_postgres {
             let mut c = Command::new("runuser");

@@ -1,50 +1,17 @@
-//! Store-level semantics of the PostgreSQL backend: migrations, CAS, exact
-//! floats, immutable revisions, pagination, delete, contention; starting while
-//! the database is down.
-use std::collections::BTreeMap;
+//! Store-level semantics of the PostgreSQL backend: migrations applied once by
+//! replicas starting together, the semantics every backend keeps
+//! ([`lfd_store::conformance`], also run on the embedded store), the
+//! migration of a database written by the release of schema version 1, and
+//! starting while the database is down.
 use std::sync::Arc;
 use std::time::Duration;
 
 use lfd_store::postgres::PostgresStore;
-use lfd_store::{SkillRecord, SkillStore, StoreError, StoredDemonstration};
+use lfd_store::{SkillRecord, SkillStore, StoreError};
+
+pub(super) use lfd_store::conformance::record;
 
 use super::pg::PgHarness;
-
-/// A new, empty 2-D skill record.
-pub(super) fn record(id: &str) -> SkillRecord {
-    SkillRecord {
-        id: id.to_string(),
-        revision: 0,
-        etag: String::new(),
-        create_time_ms: 0,
-        update_time_ms: 0,
-        description: "test".into(),
-        dimension: 2,
-        robot: None,
-        demonstrations: vec![],
-        model: None,
-        train_seconds: 0.0,
-        aliases: BTreeMap::new(),
-    }
-}
-
-fn awkward_demo() -> StoredDemonstration {
-    // Floats that a lossy encoding would change.
-    let rows: Vec<Vec<f64>> = (0..12)
-        .map(|i| {
-            let t = i as f64 * 0.1;
-            vec![
-                t,
-                (0.1 + 0.2) * t + 1e-300,
-                1.0 / 3.0 + t * std::f64::consts::PI,
-            ]
-        })
-        .collect();
-    StoredDemonstration {
-        demo: lfd_learn::Demonstration::from_rows("d0", &rows).unwrap(),
-        joint_space: false,
-    }
-}
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn postgres_store_semantics() {
@@ -61,161 +28,101 @@ async fn postgres_store_semantics() {
         c.schema_version().await.unwrap(),
         PostgresStore::latest_schema_version()
     );
+    lfd_store::conformance::run(Arc::new(a), Arc::new(b)).await;
+}
 
-    // create / get / AlreadyExists / NotFound
-    let r1 = a.create(record("alpha")).await.unwrap();
-    assert_eq!(r1.revision, 1);
-    assert!(!r1.etag.is_empty());
-    assert!(matches!(
-        b.create(record("alpha")).await,
-        Err(StoreError::AlreadyExists(_))
-    ));
-    assert_eq!(b.get("alpha", None).await.unwrap(), r1);
-    assert_eq!(b.get("alpha", Some(1)).await.unwrap(), r1);
-    assert!(matches!(
-        b.get("nope", None).await,
-        Err(StoreError::NotFound(_))
-    ));
-    assert!(matches!(
-        b.get("alpha", Some(9)).await,
-        Err(StoreError::NotFound(_))
-    ));
+/// A database written by the release of schema version 1
+/// (`server/store/tests/fixtures/v1.sql`, a plain `pg_dump`) migrates when a
+/// replica first uses it, and every revision reads back equal to the record
+/// that release stored.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn postgres_store_migrates_a_schema_1_database() {
+    let Some(pg) = PgHarness::start() else { return };
+    let dump = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../server/store/tests/fixtures/v1.sql"
+    ))
+    .unwrap();
+    pg.write_owned("v1.sql", &dump, 0o644);
+    let port = pg.port().to_string();
+    let conn = ["-h", "127.0.0.1", "-p", port.as_str(), "-U", "postgres"];
+    pg.run("createdb", &[&conn[..], &["lfdv1"]].concat());
+    pg.run(
+        "psql",
+        &[
+            &conn[..],
+            &["-q", "-v", "ON_ERROR_STOP=1", "-d", "lfdv1", "-f", "v1.sql"],
+        ]
+        .concat(),
+    );
+    let url = format!("postgres://postgres@127.0.0.1:{port}/lfdv1");
 
-    // put: new revision, exact floats, immutable old revisions, CAS
-    let mut next = r1.clone();
-    next.demonstrations.push(awkward_demo());
-    next.aliases.insert("production".into(), 1);
-    let r2 = b.put(next.clone(), Some(&r1.etag)).await.unwrap();
-    assert_eq!(r2.revision, 2);
-    assert_ne!(r2.etag, r1.etag);
-    assert_eq!(r2.create_time_ms, r1.create_time_ms);
-    let back = a.get("alpha", Some(2)).await.unwrap();
-    assert_eq!(back, r2);
-    assert_eq!(
-        back.demonstrations[0],
-        awkward_demo(),
-        "floats must round-trip exactly"
-    );
-    assert_eq!(
-        a.get("alpha", Some(1)).await.unwrap(),
-        r1,
-        "revision 1 is immutable"
-    );
-    let head = a.head("alpha").await.unwrap();
-    assert_eq!((head.revision, head.etag.as_str()), (2, r2.etag.as_str()));
-    assert_eq!(head.aliases.get("production"), Some(&1));
-    // stale base revision (someone wrote in between)
-    assert!(matches!(
-        a.put(next.clone(), None).await,
-        Err(StoreError::Aborted { .. })
-    ));
-    // stale etag
-    let mut n3 = r2.clone();
-    n3.description = "three".into();
-    assert!(matches!(
-        a.put(n3.clone(), Some(&r1.etag)).await,
-        Err(StoreError::Aborted { .. })
-    ));
-    assert!(matches!(
-        a.put(record("ghost"), None).await,
-        Err(StoreError::NotFound(_))
-    ));
-    let r3 = a.put(n3, Some(&r2.etag)).await.unwrap();
-    assert_eq!(r3.revision, 3);
-
-    // revisions: newest first, paginated
-    let p1 = b.revisions("alpha", 2, None).await.unwrap();
-    assert_eq!(
-        p1.items.iter().map(|r| r.revision).collect::<Vec<_>>(),
-        vec![3, 2]
-    );
-    let p2 = b
-        .revisions("alpha", 2, p1.next_page_token.as_deref())
+    // What the old release stored, read with SQL alone.
+    let (client, connection) = tokio_postgres::connect(&url, tokio_postgres::NoTls)
         .await
         .unwrap();
-    assert_eq!(
-        p2.items.iter().map(|r| r.revision).collect::<Vec<_>>(),
-        vec![1]
-    );
-    assert_eq!(p2.next_page_token, None);
-    assert!(matches!(
-        b.revisions("alpha", 2, Some("garbage")).await,
-        Err(StoreError::InvalidArgument(_))
-    ));
-    assert!(matches!(
-        b.revisions("nope", 2, None).await,
-        Err(StoreError::NotFound(_))
-    ));
+    let driver = tokio::spawn(connection);
+    let rows = client
+        .query(
+            "SELECT record::text FROM lfd_skill_revisions ORDER BY id, revision",
+            &[],
+        )
+        .await
+        .unwrap();
+    let records: Vec<SkillRecord> = rows
+        .iter()
+        .map(|r| serde_json::from_str(r.get(0)).unwrap())
+        .collect();
+    let heads: Vec<(String, i64)> = client
+        .query(
+            "SELECT id, latest_revision FROM lfd_skills ORDER BY id",
+            &[],
+        )
+        .await
+        .unwrap()
+        .iter()
+        .map(|r| (r.get(0), r.get(1)))
+        .collect();
+    drop(client);
+    let _ = driver.await;
+    assert_eq!(heads.len(), 4, "{heads:?}");
+    assert!(records.len() >= 10 && records.iter().any(|r| r.model.is_some()));
 
-    // list: id order, paginated, latest revisions
-    for id in ["zeta", "beta", "b-1", "a.x"] {
-        a.create(record(id)).await.unwrap();
+    let store = PostgresStore::connect(&url).await.unwrap();
+    assert_eq!(store.schema_version().await.unwrap(), 2);
+    for r in &records {
+        assert_eq!(
+            store.get(&r.id, Some(r.revision)).await.unwrap(),
+            *r,
+            "revision {} of {}",
+            r.revision,
+            r.id
+        );
     }
-    let mut seen = vec![];
-    let mut token: Option<String> = None;
-    loop {
-        let page = b.list(2, token.as_deref()).await.unwrap();
-        assert!(page.items.len() <= 2);
-        seen.extend(page.items.iter().map(|r| (r.id.clone(), r.revision)));
-        token = page.next_page_token;
-        if token.is_none() {
-            break;
-        }
-    }
-    let ids: Vec<&str> = seen.iter().map(|(i, _)| i.as_str()).collect();
-    assert_eq!(ids, vec!["a.x", "alpha", "b-1", "beta", "zeta"]);
-    assert_eq!(seen[1].1, 3);
-    assert!(matches!(
-        b.list(2, Some("s zz")).await,
-        Err(StoreError::InvalidArgument(_))
-    ));
-
-    // delete: CAS, then gone; re-create starts again at revision 1
-    assert!(matches!(
-        a.delete("alpha", Some(&r1.etag)).await,
-        Err(StoreError::Aborted { .. })
-    ));
-    a.delete("alpha", Some(&r3.etag)).await.unwrap();
-    assert!(matches!(
-        b.get("alpha", None).await,
-        Err(StoreError::NotFound(_))
-    ));
-    assert!(matches!(
-        b.get("alpha", Some(2)).await,
-        Err(StoreError::NotFound(_))
-    ));
-    assert!(matches!(
-        b.delete("alpha", None).await,
-        Err(StoreError::NotFound(_))
-    ));
-    let again = b.create(record("alpha")).await.unwrap();
-    assert_eq!(again.revision, 1);
-    assert_ne!(again.etag, r1.etag);
-
-    // 16 concurrent writers across two store instances on one base: one wins.
-    let base = a.create(record("contended")).await.unwrap();
-    let stores: Vec<Arc<PostgresStore>> = vec![Arc::new(a), Arc::new(b)];
-    let mut tasks = vec![];
-    for i in 0..16 {
-        let s = stores[i % 2].clone();
-        let mut n = base.clone();
-        n.description = format!("writer {i}");
-        tasks.push(tokio::spawn(async move { s.put(n, None).await }));
-    }
-    let mut ok = 0;
-    for t in tasks {
-        match t.await.unwrap() {
-            Ok(r) => {
-                ok += 1;
-                assert_eq!(r.revision, 2);
-            }
-            Err(StoreError::Aborted { .. }) => {}
-            Err(e) => panic!("unexpected error under contention: {e}"),
-        }
-    }
-    assert_eq!(ok, 1, "exactly one writer on the same base revision wins");
-    let revs = stores[0].revisions("contended", 100, None).await.unwrap();
-    assert_eq!(revs.items.len(), 2);
+    let listed = store.list(100, None).await.unwrap().items;
+    let want: Vec<_> = heads
+        .iter()
+        .map(|(id, rev)| {
+            records
+                .iter()
+                .find(|r| r.id == *id && r.revision == *rev as u64)
+                .unwrap()
+                .summary()
+        })
+        .collect();
+    assert_eq!(listed, want);
+    let stats = store.stats().await.unwrap();
+    assert_eq!(stats.revisions, records.len() as u64);
+    assert!(stats.blobs < stats.revisions, "{stats:?}");
+    // Writes work on the migrated layout, and a deletion releases blobs.
+    let sweep = store.get("sweep", None).await.unwrap();
+    let mut next = sweep.clone();
+    next.description = "after the migration".into();
+    let next = store.put(next, Some(&sweep.etag)).await.unwrap();
+    assert_eq!(store.stats().await.unwrap().blobs, stats.blobs);
+    store.delete("sweep", Some(&next.etag)).await.unwrap();
+    let after = store.stats().await.unwrap();
+    assert!(after.blobs < stats.blobs && after.skills == 3, "{after:?}");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -1,5 +1,5 @@
 //! Skill lifecycle: create, read, list, delete, revisions, rollback, aliases.
-use lfd_store::SkillRecord;
+use lfd_store::{SkillRecord, SkillSummary};
 
 use super::validate::{check_page_token, validate_robot};
 use super::{Engine, NewSkill, stale};
@@ -53,7 +53,7 @@ impl Engine {
         &self,
         page_size: usize,
         page_token: Option<&str>,
-    ) -> Result<lfd_store::Page<SkillRecord>, EngineError> {
+    ) -> Result<lfd_store::Page<SkillSummary>, EngineError> {
         let size = if page_size == 0 {
             50
         } else {
@@ -72,7 +72,7 @@ impl Engine {
         name: &str,
         page_size: usize,
         page_token: Option<&str>,
-    ) -> Result<lfd_store::Page<SkillRecord>, EngineError> {
+    ) -> Result<lfd_store::Page<SkillSummary>, EngineError> {
         let name = names::parse(name, false)?;
         let size = if page_size == 0 {
             50

@@ -222,7 +222,12 @@ impl Engine {
             for r in page.items {
                 if r.create_time_ms == record.create_time_ms
                     && r.dimension == record.dimension
-                    && let Some(m) = r.model
+                    && r.trained()
+                    && let Some(m) = self
+                        .store_ref()
+                        .get(&record.id, Some(r.revision))
+                        .await?
+                        .model
                 {
                     return Ok((m, r.revision));
                 }

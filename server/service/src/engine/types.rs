@@ -1,7 +1,7 @@
 //! The engine's request and answer types, on domain types only.
 use lfd_learn::TrainEvent;
 use lfd_plan::{ReproduceParams, Reproduction};
-use lfd_store::{RobotBinding, SkillRecord};
+use lfd_store::{RobotBinding, SkillRecord, SkillSummary};
 
 /// Configurable limits. Exceeding a size limit is `RESOURCE_EXHAUSTED`,
 /// a parameter outside its range is `INVALID_ARGUMENT`.
@@ -170,10 +170,10 @@ pub enum SkillState {
 }
 
 /// The state of `record`.
-pub fn state_of(record: &SkillRecord) -> SkillState {
-    if record.model.is_some() {
+pub fn state_of(record: &SkillSummary) -> SkillState {
+    if record.trained() {
         SkillState::Trained
-    } else if record.demonstrations.is_empty() {
+    } else if record.demonstrations == 0 {
         SkillState::Empty
     } else {
         SkillState::Untrained

@@ -18,7 +18,7 @@ use http::{Method, StatusCode, header};
 use http_body_util::{BodyExt, Full, Limited};
 use hyper::body::Bytes;
 use lfd_plan::{Method as PlanMethod, ReproduceParams, Waypoint};
-use lfd_store::SkillRecord;
+use lfd_store::SkillSummary;
 use serde::Deserialize;
 use serde_json::{Value, json};
 
@@ -450,7 +450,7 @@ impl App {
                     })
                     .await?;
                 log_write("create", &rec.id, principal);
-                Ok((StatusCode::CREATED, summary(&rec)))
+                Ok((StatusCode::CREATED, summary(&rec.summary())))
             }
             Route::Get(name) => {
                 let q = Query::parse(query, &["revision"])?;
@@ -487,7 +487,7 @@ impl App {
                     .set_alias(&name, &alias, b.revision, b.etag.as_deref())
                     .await?;
                 log_write("set alias", &rec.id, principal);
-                ok(summary(&rec))
+                ok(summary(&rec.summary()))
             }
         }
     }
@@ -505,7 +505,7 @@ impl App {
         };
         let filter = q.get("filter").unwrap_or("").trim().to_lowercase();
         let mut token = q.get("page_token").map(str::to_string);
-        let mut found: Vec<SkillRecord> = vec![];
+        let mut found: Vec<SkillSummary> = vec![];
         for _ in 0..20 {
             let page = self
                 .engine
@@ -529,7 +529,7 @@ impl App {
 
     async fn get(&self, name: &str, revision: u64) -> Result<Value, ApiError> {
         let rec = self.engine.get_skill(name, revision).await?;
-        let mut v = summary(&rec);
+        let mut v = summary(&rec.summary());
         v["demonstrations"] = rec
             .demonstrations
             .iter()
@@ -713,7 +713,7 @@ fn waypoints_json(w: &[Waypoint]) -> Value {
 }
 
 /// What a list shows of a skill revision.
-fn summary(r: &SkillRecord) -> Value {
+fn summary(r: &SkillSummary) -> Value {
     let state = match engine::state_of(r) {
         SkillState::Empty => "empty",
         SkillState::Untrained => "untrained",
@@ -729,9 +729,9 @@ fn summary(r: &SkillRecord) -> Value {
         "state": state,
         "create_time_ms": r.create_time_ms,
         "update_time_ms": r.update_time_ms,
-        "demonstration_count": r.demonstrations.len(),
-        "sample_count": r.demonstrations.iter().map(|d| d.demo.len()).sum::<usize>(),
-        "components": r.model.as_ref().map(|m| m.gmm.n_components()),
+        "demonstration_count": r.demonstrations,
+        "sample_count": r.samples,
+        "components": r.report.as_ref().map(|m| m.components),
         "aliases": r.aliases,
         "robot": r.robot.is_some(),
     })
