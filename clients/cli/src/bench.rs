@@ -33,7 +33,7 @@ use std::time::{Duration, Instant};
 #[derive(Args, Debug)]
 pub struct BenchArgs {
     /// Scenario file (default: the `--moving` one).
-    #[arg(long, required_unless_present = "moving")]
+    #[arg(long, required_unless_present_any = ["moving", "store_scale"])]
     pub scenario: Option<PathBuf>,
     /// Also run a moving scenario's closed loop (100 Hz scene updates over
     /// the `Track` stream of an in-process server) and report the replan
@@ -55,6 +55,19 @@ pub struct BenchArgs {
     /// Also time the BIC sweep K = 1..10 over the fit workload's rows.
     #[arg(long)]
     pub sweep: bool,
+    /// Instead of the other figures: fill a store with N skills (each with
+    /// --store-revisions revisions of 3 demonstrations × 1000 samples) and
+    /// time ListSkills, GetSkill and Reproduce over gRPC on it, with the
+    /// store's size on disk.
+    #[arg(long, value_name = "N")]
+    pub store_scale: Option<usize>,
+    /// With --store-scale: the store to fill, an empty PostgreSQL database
+    /// (`postgres://…`); default a temporary embedded store.
+    #[arg(long, value_name = "URL", requires = "store_scale")]
+    pub store: Option<String>,
+    /// With --store-scale: revisions per skill.
+    #[arg(long, default_value_t = 10, requires = "store_scale")]
+    pub store_revisions: usize,
 }
 
 /// Median of durations, seconds.

@@ -37,6 +37,21 @@ impl InProcServer {
             _dir: dir,
         })
     }
+    /// Starts the server on `store` (which outlives it).
+    pub async fn start_on(store: std::sync::Arc<dyn lfd_store::SkillStore>) -> Result<Self> {
+        let dir = tempfile::tempdir()
+            .context("cannot create a temporary directory")
+            .map_err(|e| crate::exit::ServerFault(format!("{e:#}")))?;
+        let handle = lfd_service::spawn(lfd_service::ServerConfig::ephemeral(), store)
+            .await
+            .map_err(|e| crate::exit::ServerFault(format!("cannot start the in-process server: {e}")))?;
+        Ok(Self {
+            url: handle.url(),
+            handle,
+            _dir: dir,
+        })
+    }
+
     /// Stops the server and removes the store.
     pub async fn shutdown(self) {
         let _ = self.handle.shutdown().await;

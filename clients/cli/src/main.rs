@@ -19,6 +19,7 @@ mod plot;
 mod rpc;
 mod scen;
 mod shell;
+mod store_bench;
 mod ui;
 
 use anyhow::{Context, Result, bail};
@@ -691,6 +692,14 @@ async fn run(cli: Cli) -> Result<Exit> {
             if !sc.is_moving() {
                 let v = &repro.verification;
                 exit = exit::of_verification(v.success, v.reason.as_deref(), allow_failed);
+            }
+        }
+        Cmd::Bench(a) if a.store_scale.is_some() => {
+            let v = store_bench::run(&a, a.store_scale.unwrap_or(1), &ui).await?;
+            if cli.json {
+                print_json(&v);
+            } else {
+                out!("{}", store_bench::table(&v));
             }
         }
         Cmd::Bench(a) => {

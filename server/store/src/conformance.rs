@@ -270,14 +270,11 @@ async fn blobs_are_shared_and_released<S: SkillStore>(a: &S, b: &S) {
         r1.demonstrations
     );
     must(b.delete("twin", None).await, "delete twin");
+    let end = must(a.stats().await, "stats");
+    let counts = |s: &StoreStats| (s.skills, s.revisions, s.blobs, s.blob_bytes);
     assert_eq!(
-        must(a.stats().await, "stats"),
-        StoreStats {
-            skills: empty.skills,
-            revisions: empty.revisions,
-            blobs: empty.blobs,
-            blob_bytes: empty.blob_bytes,
-        },
+        counts(&end),
+        counts(&empty),
         "nothing unreferenced is left behind"
     );
 }

@@ -10,7 +10,10 @@
 //!   listings read);
 //! - `revision_rows`: `(skill id, revision)` -> JSON row (summary and blob
 //!   keys), immutable;
-//! - `blobs`: key -> bytes of a demonstration set or a model, stored once;
+//! - `blobs`: `(key, chunk)` -> bytes of a demonstration set or a model,
+//!   stored once, in chunks of at most [`BLOB_CHUNK`] bytes (redb gives a
+//!   value a run of pages sized to a power of two, so one 72 kB value would
+//!   take 128 kB; a chunk fills its pages);
 //! - `blob_refs`: key -> number of rows that reference it.
 //!
 //! A file of schema version 1 (`revisions`: `(skill id, revision)` -> a whole
@@ -44,7 +47,10 @@ use crate::{
 const META: TableDefinition<&str, u64> = TableDefinition::new("meta");
 const HEADS: TableDefinition<&str, &[u8]> = TableDefinition::new("heads");
 const ROWS: TableDefinition<(&str, u64), &[u8]> = TableDefinition::new("revision_rows");
-const BLOBS: TableDefinition<&str, &[u8]> = TableDefinition::new("blobs");
+const BLOBS: TableDefinition<(&str, u32), &[u8]> = TableDefinition::new("blobs");
+/// Largest chunk of a blob: a 16 KiB page run less room for the page header
+/// and the key.
+pub const BLOB_CHUNK: usize = 16 * 1024 - 256;
 const REFS: TableDefinition<&str, u64> = TableDefinition::new("blob_refs");
 /// Schema version 1: whole JSON records.
 const V1_REVISIONS: TableDefinition<(&str, u64), &[u8]> = TableDefinition::new("revisions");
@@ -215,7 +221,7 @@ struct Writer<'t> {
     meta: redb::Table<'t, &'static str, u64>,
     heads: redb::Table<'t, &'static str, &'static [u8]>,
     rows: redb::Table<'t, (&'static str, u64), &'static [u8]>,
-    blobs: redb::Table<'t, &'static str, &'static [u8]>,
+    blobs: redb::Table<'t, (&'static str, u32), &'static [u8]>,
     refs: redb::Table<'t, &'static str, u64>,
 }
 
@@ -261,9 +267,11 @@ impl<'t> Writer<'t> {
             .map(|g| g.value())
             .unwrap_or(0);
         if refs == 0 {
-            self.blobs
-                .insert(blob.key.as_str(), blob.bytes.as_slice())
-                .map_err(internal)?;
+            for (i, chunk) in blob.bytes.chunks(BLOB_CHUNK).enumerate() {
+                self.blobs
+                    .insert((blob.key.as_str(), i as u32), chunk)
+                    .map_err(internal)?;
+            }
             self.add_blob_bytes(blob.bytes.len() as i64)?;
         }
         self.refs
@@ -284,12 +292,13 @@ impl<'t> Writer<'t> {
             return Ok(());
         }
         self.refs.remove(key).map_err(internal)?;
-        let len = self
-            .blobs
-            .remove(key)
-            .map_err(internal)?
-            .map(|g| g.value().len())
-            .unwrap_or(0);
+        let mut len = 0;
+        self.blobs
+            .retain_in((key, 0)..=(key, u32::MAX), |_, v| {
+                len += v.len();
+                false
+            })
+            .map_err(internal)?;
         self.add_blob_bytes(-(len as i64))
     }
 
@@ -329,16 +338,27 @@ fn read_row(
 }
 
 fn read_blob(
-    blobs: &impl ReadableTable<&'static str, &'static [u8]>,
+    blobs: &impl ReadableTable<(&'static str, u32), &'static [u8]>,
     key: &str,
 ) -> Result<Vec<u8>, StoreError> {
-    blobs
-        .get(key)
-        .map_err(internal)?
-        .map(|g| g.value().to_vec())
-        .ok_or_else(|| {
-            StoreError::Internal(format!("store is inconsistent: blob {key} is missing"))
-        })
+    let mut out = Vec::new();
+    let mut chunks = 0u32;
+    for entry in blobs.range((key, 0)..=(key, u32::MAX)).map_err(internal)? {
+        let (k, v) = entry.map_err(internal)?;
+        if k.value().1 != chunks {
+            return Err(StoreError::Internal(format!(
+                "store is inconsistent: chunk {chunks} of blob {key} is missing"
+            )));
+        }
+        out.extend_from_slice(v.value());
+        chunks += 1;
+    }
+    if chunks == 0 {
+        return Err(StoreError::Internal(format!(
+            "store is inconsistent: blob {key} is missing"
+        )));
+    }
+    Ok(out)
 }
 
 fn not_found(id: &str) -> StoreError {
@@ -577,7 +597,8 @@ impl SkillStore for EmbeddedStore {
     }
 
     async fn stats(&self) -> Result<StoreStats, StoreError> {
-        self.blocking(|db| {
+        let path = self.path.clone();
+        self.blocking(move |db| {
             let tx = db.begin_read().map_err(internal)?;
             let meta = tx.open_table(META).map_err(internal)?;
             Ok(StoreStats {
@@ -592,7 +613,7 @@ impl SkillStore for EmbeddedStore {
                     .len()
                     .map_err(internal)?,
                 blobs: tx
-                    .open_table(BLOBS)
+                    .open_table(REFS)
                     .map_err(internal)?
                     .len()
                     .map_err(internal)?,
@@ -601,6 +622,7 @@ impl SkillStore for EmbeddedStore {
                     .map_err(internal)?
                     .map(|g| g.value())
                     .unwrap_or(0),
+                disk_bytes: std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0),
             })
         })
         .await

@@ -139,6 +139,9 @@ pub struct StoreStats {
     pub blobs: u64,
     /// Bytes of those blobs.
     pub blob_bytes: u64,
+    /// Bytes the whole store takes on disk (the embedded file; the PostgreSQL
+    /// database, indexes and TOAST included).
+    pub disk_bytes: u64,
 }
 
 /// What can go wrong in the store.

@@ -858,7 +858,8 @@ impl PostgresStore {
             .query_one(
                 "SELECT (SELECT COUNT(*) FROM lfd_skills),
                         (SELECT COUNT(*) FROM lfd_skill_revisions),
-                        COUNT(*), COALESCE(SUM(octet_length(bytes)), 0)::bigint
+                        COUNT(*), COALESCE(SUM(octet_length(bytes)), 0)::bigint,
+                        pg_database_size(current_database())
                  FROM lfd_blobs",
                 &[],
             )
@@ -869,6 +870,7 @@ impl PostgresStore {
             revisions: n(1),
             blobs: n(2),
             blob_bytes: n(3),
+            disk_bytes: n(4),
         })
     }
 }

@@ -99,7 +99,11 @@ async fn a_schema_1_store_migrates_without_loss() {
     // Reopening is a no-op; the file is now the current schema.
     drop(store);
     let store = EmbeddedStore::open(&path).unwrap();
-    assert_eq!(store.stats().await.unwrap(), stats);
+    let again = store.stats().await.unwrap();
+    assert_eq!(
+        (again.revisions, again.blobs, again.blob_bytes),
+        (stats.revisions, stats.blobs, stats.blob_bytes)
+    );
     let sweep = store.get("sweep", None).await.unwrap();
     store.delete("sweep", Some(&sweep.etag)).await.unwrap();
     let after = store.stats().await.unwrap();
