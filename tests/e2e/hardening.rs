@@ -301,3 +301,108 @@ async fn bad_robot_bindings_are_refused_at_create() {
     .await
     .expect("sawyer binding accepted");
 }
+
+/// One rule-book: a bad planning parameter gets the same INVALID_ARGUMENT
+/// message from Reproduce and from the opening of a Track stream (both go
+/// through the planner's own checks), and a bad sample the same message in
+/// an upload whichever other samples it comes with.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_same_mistake_gets_the_same_message_on_every_rpc() {
+    use tokio_stream::wrappers::ReceiverStream;
+    let srv = InProc::start().await;
+    let mut c = srv.client().await;
+    let sc = scenario("sweep-0.json");
+    let skill = trained_skill(&mut c, "rules", &sc).await;
+    let sphere = |id: &str, radius: f64| pb::Obstacle {
+        id: id.into(),
+        shape: Some(pb::obstacle::Shape::Sphere(pb::Sphere {
+            center: vec![0.05, 0.05],
+            radius,
+        })),
+        height: None,
+    };
+    type Mistake = (&'static str, fn(&mut pb::ReproduceRequest));
+    let mistakes: [Mistake; 6] = [
+        ("margin", |r| r.margin = Some(-1.0)),
+        ("tool_radius", |r| r.tool_radius = Some(2.0)),
+        ("steps", |r| r.steps = 1),
+        ("confidence", |r| r.confidence = 11.0),
+        ("goal", |r| r.goal = vec![0.1]),
+        ("obstacles", |r| {
+            let o = pb::Obstacle {
+                id: "twice".into(),
+                ..r.obstacles[0].clone()
+            };
+            r.obstacles = vec![o.clone(), o];
+        }),
+    ];
+    for (field, spoil) in mistakes {
+        let mut rq = reproduce_request(&skill.name, &sc);
+        rq.obstacles = vec![sphere("o", 0.01)];
+        spoil(&mut rq);
+        let by_reproduce = c.reproduce(rq.clone()).await.unwrap_err();
+        let open = pb::TrackOpen {
+            name: rq.name.clone(),
+            start: rq.start.clone(),
+            goal: rq.goal.clone(),
+            obstacles: rq.obstacles.clone(),
+            tool_radius: rq.tool_radius,
+            margin: rq.margin,
+            steps: rq.steps,
+            confidence: rq.confidence,
+            ..Default::default()
+        };
+        let (tx, rx) = tokio::sync::mpsc::channel(1);
+        tx.send(pb::TrackRequest {
+            request: Some(pb::track_request::Request::Open(open)),
+        })
+        .await
+        .unwrap();
+        let by_track = c.track(ReceiverStream::new(rx)).await.unwrap_err();
+        assert_eq!(by_reproduce.code(), Code::InvalidArgument, "{field}");
+        assert_eq!(by_track.code(), Code::InvalidArgument, "{field}");
+        assert_eq!(
+            by_reproduce.message(),
+            by_track.message(),
+            "{field}: Reproduce and Track disagree"
+        );
+        assert!(by_reproduce.message().contains(field), "{by_reproduce:?}");
+    }
+
+    // A non-finite sample: the same message alone or among good samples.
+    let good: Vec<pb::Sample> = (0..10)
+        .map(|i| pb::Sample {
+            t: i as f64 * 0.1,
+            values: vec![0.01 * i as f64, 0.0],
+        })
+        .collect();
+    let mut bad = good.clone();
+    bad[4].values[1] = f64::NAN;
+    let mut messages = vec![];
+    for extra in [0, 3] {
+        let mut demos = vec![("bad", bad.clone())];
+        for k in 0..extra {
+            demos.push((["g0", "g1", "g2"][k], good.clone()));
+        }
+        let reqs: Vec<pb::UploadDemonstrationsRequest> = demos
+            .into_iter()
+            .map(|(id, samples)| pb::UploadDemonstrationsRequest {
+                skill: skill.name.clone(),
+                chunk: Some(pb::DemonstrationChunk {
+                    demonstration_id: id.into(),
+                    samples,
+                    ..Default::default()
+                }),
+                ..Default::default()
+            })
+            .collect();
+        let e = c
+            .upload_demonstrations(tokio_stream::iter(reqs))
+            .await
+            .unwrap_err();
+        assert_eq!(e.code(), Code::InvalidArgument);
+        messages.push(e.message().to_string());
+    }
+    assert_eq!(messages[0], messages[1]);
+    assert!(messages[0].contains("sample 4"), "{}", messages[0]);
+}

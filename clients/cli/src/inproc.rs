@@ -44,7 +44,9 @@ impl InProcServer {
             .map_err(|e| crate::exit::ServerFault(format!("{e:#}")))?;
         let handle = lfd_service::spawn(lfd_service::ServerConfig::ephemeral(), store)
             .await
-            .map_err(|e| crate::exit::ServerFault(format!("cannot start the in-process server: {e}")))?;
+            .map_err(|e| {
+                crate::exit::ServerFault(format!("cannot start the in-process server: {e}"))
+            })?;
         Ok(Self {
             url: handle.url(),
             handle,

@@ -90,10 +90,9 @@ async fn fill_one(store: &dyn SkillStore, i: usize, revisions: usize) -> Result<
             ..TrainConfig::default()
         };
         let t0 = Instant::now();
-        let model = tokio::task::spawn_blocking(move || {
-            lfd_learn::train(&samples, &config, &mut |_| {})
-        })
-        .await??;
+        let model =
+            tokio::task::spawn_blocking(move || lfd_learn::train(&samples, &config, &mut |_| {}))
+                .await??;
         rec.model = Some(model);
         rec.train_seconds = t0.elapsed().as_secs_f64();
         let etag = rec.etag.clone();
@@ -329,9 +328,15 @@ pub fn table(v: &Value) -> String {
     for (label, key) in [
         ("ListSkills, page of 50", "list_page_50"),
         ("GetSkill, random skill", "get_skill"),
-        ("Reproduce, store of one skill", "reproduce_one_skill_stored"),
+        (
+            "Reproduce, store of one skill",
+            "reproduce_one_skill_stored",
+        ),
         ("Reproduce, same skill, full store", "reproduce_full_store"),
-        ("Reproduce, uncached random skill", "reproduce_uncached_skill"),
+        (
+            "Reproduce, uncached random skill",
+            "reproduce_uncached_skill",
+        ),
     ] {
         let f = &v[key];
         s.push_str(&format!(

@@ -67,12 +67,7 @@ impl Demonstration {
                 ),
             });
         }
-        if n < MIN_SAMPLES {
-            return Err(LearnError::InvalidDemonstration {
-                demo: id,
-                problem: format!("{n} samples, at least {MIN_SAMPLES} are needed"),
-            });
-        }
+        check_count(&id, n)?;
         let dim = positions[0].len();
         if dim != 2 && dim != 3 {
             return Err(LearnError::InvalidSample {
@@ -85,13 +80,6 @@ impl Demonstration {
         }
         let mut flat = Vec::with_capacity(n * dim);
         for (i, (t, p)) in times.iter().zip(&positions).enumerate() {
-            if !t.is_finite() {
-                return Err(LearnError::InvalidSample {
-                    demo: id,
-                    index: i,
-                    problem: format!("time {t} is not finite"),
-                });
-            }
             if p.len() != dim {
                 return Err(LearnError::InvalidSample {
                     demo: id,
@@ -99,23 +87,7 @@ impl Demonstration {
                     problem: format!("position has {} coordinates, sample 0 has {dim}", p.len()),
                 });
             }
-            if let Some(j) = p.iter().position(|v| !v.is_finite()) {
-                return Err(LearnError::InvalidSample {
-                    demo: id,
-                    index: i,
-                    problem: format!("coordinate {j} is {} (not finite)", p[j]),
-                });
-            }
-            if i > 0 && *t <= times[i - 1] {
-                return Err(LearnError::InvalidSample {
-                    demo: id,
-                    index: i,
-                    problem: format!(
-                        "time {t} s is not after the previous sample's {} s; times must strictly increase",
-                        times[i - 1]
-                    ),
-                });
-            }
+            check_sample(&id, i, *t, i.checked_sub(1).map(|j| times[j]), p)?;
             flat.extend_from_slice(p);
         }
         Ok(Self {
@@ -210,6 +182,60 @@ impl Demonstration {
     pub fn duration(&self) -> f64 {
         self.times[self.times.len() - 1] - self.times[0]
     }
+}
+
+/// The rules every sample obeys, in any space: a finite time after the
+/// previous sample's, and finite values.
+fn check_sample(
+    id: &str,
+    index: usize,
+    t: f64,
+    previous: Option<f64>,
+    values: &[f64],
+) -> Result<(), LearnError> {
+    let bad = |problem: String| {
+        Err(LearnError::InvalidSample {
+            demo: id.to_string(),
+            index,
+            problem,
+        })
+    };
+    if !t.is_finite() {
+        return bad(format!("time {t} is not finite"));
+    }
+    if let Some(j) = values.iter().position(|v| !v.is_finite()) {
+        return bad(format!("coordinate {j} is {} (not finite)", values[j]));
+    }
+    if let Some(prev) = previous
+        && t <= prev
+    {
+        return bad(format!(
+            "time {t} s is not after the previous sample's {prev} s; times must strictly increase"
+        ));
+    }
+    Ok(())
+}
+
+fn check_count(id: &str, n: usize) -> Result<(), LearnError> {
+    if n < MIN_SAMPLES {
+        return Err(LearnError::InvalidDemonstration {
+            demo: id.to_string(),
+            problem: format!("{n} samples, at least {MIN_SAMPLES} are needed"),
+        });
+    }
+    Ok(())
+}
+
+/// Checks raw samples `(t, values)` of any width (task or joint space)
+/// against the rules every demonstration obeys: at least [`MIN_SAMPLES`],
+/// finite times that strictly increase, finite values. [`Demonstration::new`]
+/// applies the same checks, so a sample gets the same message whichever
+/// space it was uploaded in.
+pub fn validate_samples(id: &str, samples: &[(f64, Vec<f64>)]) -> Result<(), LearnError> {
+    for (i, (t, values)) in samples.iter().enumerate() {
+        check_sample(id, i, *t, i.checked_sub(1).map(|j| samples[j].0), values)?;
+    }
+    check_count(id, samples.len())
 }
 
 /// Validates a set of demonstrations: at least one, at most

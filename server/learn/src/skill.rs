@@ -61,7 +61,31 @@ impl TrainConfig {
     /// change. [`train`] calls it first.
     pub fn validate(&self) -> Result<(), LearnError> {
         self.align.validate()?;
+        if self.max_iter > MAX_ITERATIONS {
+            return Err(LearnError::InvalidParameter {
+                name: "max_iter",
+                problem: format!(
+                    "{} exceeds the limit of {MAX_ITERATIONS}; lower it",
+                    self.max_iter
+                ),
+            });
+        }
+        if self.restarts > MAX_RESTARTS {
+            return Err(LearnError::InvalidParameter {
+                name: "restarts",
+                problem: format!(
+                    "{} exceeds the limit of {MAX_RESTARTS}; lower it",
+                    self.restarts
+                ),
+            });
+        }
         let k = match &self.components {
+            ComponentChoice::Fixed(k) if *k > MAX_COMPONENTS => {
+                return Err(LearnError::InvalidParameter {
+                    name: "components",
+                    problem: format!("{k} exceeds the limit of {MAX_COMPONENTS}; lower it"),
+                });
+            }
             ComponentChoice::Fixed(k) => *k,
             ComponentChoice::Select { min, max, .. } => {
                 if *min == 0 || min > max {
@@ -90,6 +114,30 @@ impl TrainConfig {
             seed: self.seed,
         }
         .validate()
+    }
+
+    /// [`TrainConfig::validate`], then the options against the data: a
+    /// training on `demonstrations` demonstrations has `demonstrations ×
+    /// resample_points` rows, and a mixture cannot have more components than
+    /// rows (a fixed K, or the lower end of a range; [`train`] cuts a range's
+    /// upper end at the rows).
+    pub fn validate_for(&self, demonstrations: usize) -> Result<(), LearnError> {
+        self.validate()?;
+        let rows = demonstrations * self.align.resample_points;
+        let k = match &self.components {
+            ComponentChoice::Fixed(k) => *k,
+            ComponentChoice::Select { min, .. } => *min,
+        };
+        if k > rows {
+            return Err(LearnError::InvalidParameter {
+                name: "components",
+                problem: format!(
+                    "{k} components need at least {k} rows, but {demonstrations} demonstrations x {} resampled points = {rows}; use fewer components or upload more demonstrations",
+                    self.align.resample_points
+                ),
+            });
+        }
+        Ok(())
     }
 }
 
@@ -183,7 +231,7 @@ pub fn train(
     config: &TrainConfig,
     progress: &mut dyn FnMut(TrainEvent),
 ) -> Result<TrainedModel, LearnError> {
-    config.validate()?;
+    config.validate_for(demos.len())?;
     let dim = crate::demo::validate_set(demos)?;
     let aligned = crate::align(demos, &config.align)?;
     progress(TrainEvent::Aligned {
@@ -357,8 +405,14 @@ pub fn retrain_from(
     })
 }
 
-/// Largest K accepted in a selection range.
+/// Largest K accepted, fixed or as the upper end of a selection range.
 pub const MAX_COMPONENTS: usize = 64;
+
+/// Largest EM iteration limit accepted.
+pub const MAX_ITERATIONS: usize = 100_000;
+
+/// Largest number of EM restarts accepted.
+pub const MAX_RESTARTS: usize = 100;
 
 #[cfg(test)]
 mod tests {
@@ -478,7 +532,21 @@ mod tests {
         .unwrap_err();
         assert_eq!(
             e.to_string(),
-            "invalid parameter components: K=301 exceeds the 298 distinct samples; lower K"
+            "invalid parameter components: 301 exceeds the limit of 64; lower it"
+        );
+        let few_rows = TrainConfig {
+            components: ComponentChoice::Fixed(40),
+            align: AlignConfig {
+                resample_points: 10,
+                ..AlignConfig::default()
+            },
+            ..TrainConfig::default()
+        };
+        let e = train(&demos(), &few_rows, &mut |_| {}).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("40 components need at least 40 rows, but 3 demonstrations x 10 resampled points = 30"),
+            "{e}"
         );
         let e = train(
             &demos(),

@@ -653,7 +653,7 @@ fn plan_params(field: &str, f: PlanFields, method: Method) -> Result<ReproducePa
     let d = ReproduceParams::default();
     if f.steps < 0 {
         return Err(invalid(format!(
-            "{field}steps must be 2..=10000 (0 = 200), got {}",
+            "{field}steps is {}; give a positive number of waypoints (0 = the default 200)",
             f.steps
         )));
     }

@@ -85,14 +85,28 @@ impl From<StoreError> for EngineError {
     }
 }
 
+/// The wire name (`TrainingConfig` field) of a training option that the
+/// learn crate names after its own API.
+fn training_field(name: &'static str) -> &'static str {
+    match name {
+        "max_iter" => "max_iterations",
+        "reg_covar" => "regularization",
+        "window" => "dtw_window",
+        other => other,
+    }
+}
+
 impl From<LearnError> for EngineError {
     fn from(e: LearnError) -> Self {
         let msg = e.to_string();
         match e {
+            LearnError::InvalidParameter { name, problem } => Self::InvalidArgument(format!(
+                "invalid parameter {}: {problem}",
+                training_field(name)
+            )),
             LearnError::InvalidSample { .. }
             | LearnError::InvalidDemonstration { .. }
-            | LearnError::InvalidDemonstrationSet(_)
-            | LearnError::InvalidParameter { .. } => Self::InvalidArgument(msg),
+            | LearnError::InvalidDemonstrationSet(_) => Self::InvalidArgument(msg),
             LearnError::Numerical(_) => Self::FailedPrecondition(format!(
                 "{msg}; the demonstrations do not support this model: add demonstrations or use fewer components"
             )),

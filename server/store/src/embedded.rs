@@ -13,7 +13,7 @@
 //! - `blobs`: `(key, chunk)` -> bytes of a demonstration set or a model,
 //!   stored once, in chunks of at most [`BLOB_CHUNK`] bytes (redb gives a
 //!   value a run of pages sized to a power of two, so one 72 kB value would
-//!   take 128 kB; a chunk fills its pages);
+//!   take 128 kB; a chunk fills one page);
 //! - `blob_refs`: key -> number of rows that reference it.
 //!
 //! A file of schema version 1 (`revisions`: `(skill id, revision)` -> a whole
@@ -38,7 +38,7 @@ use std::sync::Arc;
 use async_trait::async_trait;
 use redb::{Database, ReadableDatabase, ReadableTable, ReadableTableMetadata, TableDefinition};
 
-use crate::layout::{Blob, RevisionRow, assemble, split};
+use crate::layout::{Blob, RevisionRow, assemble, listed, split};
 use crate::{
     Page, SCHEMA_VERSION, SkillHead, SkillRecord, SkillStore, SkillSummary, StoreError, StoreStats,
     new_etag, now_ms,
@@ -48,9 +48,11 @@ const META: TableDefinition<&str, u64> = TableDefinition::new("meta");
 const HEADS: TableDefinition<&str, &[u8]> = TableDefinition::new("heads");
 const ROWS: TableDefinition<(&str, u64), &[u8]> = TableDefinition::new("revision_rows");
 const BLOBS: TableDefinition<(&str, u32), &[u8]> = TableDefinition::new("blobs");
-/// Largest chunk of a blob: a 16 KiB page run less room for the page header
-/// and the key.
-pub const BLOB_CHUNK: usize = 16 * 1024 - 256;
+/// Largest chunk of a blob: one 4 KiB page less room for the page header and
+/// the key. Every page then has redb's smallest size, which keeps the
+/// allocator from fragmenting (mixed power-of-two runs left the file about
+/// twice the size of its data).
+pub const BLOB_CHUNK: usize = 4096 - 128;
 const REFS: TableDefinition<&str, u64> = TableDefinition::new("blob_refs");
 /// Schema version 1: whole JSON records.
 const V1_REVISIONS: TableDefinition<(&str, u64), &[u8]> = TableDefinition::new("revisions");
@@ -193,14 +195,18 @@ fn migrate_from_v1(tx: &redb::WriteTransaction) -> Result<u64, StoreError> {
             writer.insert_revision(&record)?;
             moved += 1;
         }
+        // Revisions came in (id, revision) order, so each head now holds the
+        // summary of the skill's newest revision.
         for head in v1_heads {
-            let row = read_row(&writer.rows, &head.id, head.revision)?.ok_or_else(|| {
-                StoreError::Internal(format!(
-                    "store is inconsistent: head of {} names missing revision {}",
-                    head.id, head.revision
-                ))
-            })?;
-            let mut summary = row.summary;
+            let mut summary = writer
+                .head(&head.id)?
+                .filter(|s| s.revision == head.revision)
+                .ok_or_else(|| {
+                    StoreError::Internal(format!(
+                        "store is inconsistent: head of {} names missing revision {}",
+                        head.id, head.revision
+                    ))
+                })?;
             summary.aliases = head.aliases;
             writer
                 .heads
@@ -254,7 +260,7 @@ impl<'t> Writer<'t> {
             )
             .map_err(internal)?;
         self.heads
-            .insert(record.id.as_str(), encode(&row.summary)?.as_slice())
+            .insert(record.id.as_str(), encode(&record.summary())?.as_slice())
             .map_err(internal)?;
         Ok(())
     }
@@ -489,13 +495,18 @@ impl SkillStore for EmbeddedStore {
             let heads = tx.open_table(HEADS).map_err(internal)?;
             let head = read_head(&heads, &id)?.ok_or_else(|| not_found(&id))?;
             let rows = tx.open_table(ROWS).map_err(internal)?;
+            let blobs = tx.open_table(BLOBS).map_err(internal)?;
             let top = before.unwrap_or(head.revision + 1).min(head.revision + 1);
             let mut items = Vec::new();
             let mut rev = top;
             while rev > 1 && items.len() < page_size {
                 rev -= 1;
                 if let Some(r) = read_row(&rows, &id, rev)? {
-                    items.push(r.summary);
+                    let model = match &r.model_blob {
+                        Some(k) => Some(read_blob(&blobs, k)?),
+                        None => None,
+                    };
+                    items.push(listed(r, model.as_deref())?);
                 }
             }
             let next_page_token = if rev > 1 {

@@ -1,9 +1,12 @@
 //! How both backends lay a revision out (schema version 2): one small row and
 //! content-addressed blobs.
 //!
-//! - The **row** of a revision is its [`SkillSummary`] plus the keys of two
-//!   blobs: its demonstration set and its model (none when untrained). A
-//!   listing or a head look-up reads rows only.
+//! - The **row** of a revision is its [`SkillSummary`] without the training
+//!   report, plus the keys of two blobs: its demonstration set and its model
+//!   (none when untrained). The report is in the model blob; a listing of
+//!   revisions reads it from there, so rows stay a few hundred bytes.
+//! - The **head** of a skill is the whole summary of its latest revision, the
+//!   report included: listing skills and resolving names read heads only.
 //! - A **blob** is stored once under the SHA-256 of its bytes and counts the
 //!   revisions that reference it. Revisions that share their demonstrations
 //!   (training, an alias change, a rollback, a description edit) share one
@@ -52,7 +55,7 @@ impl Blob {
     }
 }
 
-/// The stored row of a revision.
+/// The stored row of a revision (its summary has no report).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub(crate) struct RevisionRow {
     /// Everything but the demonstrations and the model.
@@ -82,7 +85,10 @@ pub(crate) fn split(record: &SkillRecord) -> Result<(RevisionRow, Vec<Blob>), St
         None => None,
     };
     let row = RevisionRow {
-        summary: record.summary(),
+        summary: SkillSummary {
+            report: None,
+            ..record.summary()
+        },
         demonstrations_blob: demos.key.clone(),
         model_blob: model.as_ref().map(|m| m.key.clone()),
     };
@@ -125,6 +131,19 @@ pub(crate) fn assemble(
         train_seconds: s.train_seconds,
         aliases: s.aliases,
     })
+}
+
+/// The summary of a listed revision: its row, with the report taken from the
+/// model blob's bytes (when trained).
+pub(crate) fn listed(row: RevisionRow, model: Option<&[u8]>) -> Result<SkillSummary, StoreError> {
+    let mut summary = row.summary;
+    if let Some(key) = &row.model_blob {
+        let bytes = model.ok_or_else(|| corrupt(key, "the blob is missing"))?;
+        let m: TrainedModel =
+            serde_json::from_slice(bytes).map_err(|e| corrupt(key, &e.to_string()))?;
+        summary.report = Some(m.report);
+    }
+    Ok(summary)
 }
 
 fn corrupt(key: &str, problem: &str) -> StoreError {

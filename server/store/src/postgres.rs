@@ -55,7 +55,7 @@ use tokio_postgres::error::SqlState;
 
 use deadpool_postgres::GenericClient;
 
-use crate::layout::{Blob, RevisionRow, assemble, split};
+use crate::layout::{Blob, RevisionRow, assemble, listed, split};
 use crate::{
     Page, SkillHead, SkillRecord, SkillStore, SkillSummary, StoreError, StoreStats, new_etag,
     now_ms,
@@ -105,8 +105,7 @@ ALTER TABLE lfd_skill_revisions
 "#,
         DataStep::SplitRecords,
         r#"
-UPDATE lfd_skills s SET summary = jsonb_set(r.summary, '{aliases}', s.aliases)
-    FROM lfd_skill_revisions r WHERE r.id = s.id AND r.revision = s.latest_revision;
+UPDATE lfd_skills SET summary = jsonb_set(summary, '{aliases}', aliases);
 ALTER TABLE lfd_skill_revisions DROP COLUMN record,
     ALTER COLUMN summary SET NOT NULL,
     ALTER COLUMN demonstrations_blob SET NOT NULL;
@@ -309,7 +308,7 @@ async fn add_refs(tx: &impl GenericClient, blobs: &mut [Blob]) -> Result<(), OpE
 }
 
 /// Inserts the row of `record` (revision, etag and times already set) after
-/// storing its blobs; returns its summary.
+/// storing its blobs; returns its summary (for the head).
 async fn insert_revision(
     tx: &impl GenericClient,
     record: &SkillRecord,
@@ -330,7 +329,7 @@ async fn insert_revision(
         ],
     )
     .await?;
-    Ok(row.summary)
+    Ok(record.summary())
 }
 
 fn to_i64(rev: u64) -> Result<i64, StoreError> {
@@ -678,14 +677,23 @@ impl PostgresStore {
         let limit = page_size.max(1) as i64 + 1;
         let rows = client
             .query(
-                "SELECT summary::text FROM lfd_skill_revisions WHERE id = $1 AND revision < $2
-                 ORDER BY revision DESC LIMIT $3",
+                "SELECT r.summary::text, r.demonstrations_blob, r.model_blob, m.bytes
+                 FROM lfd_skill_revisions r LEFT JOIN lfd_blobs m ON m.key = r.model_blob
+                 WHERE r.id = $1 AND r.revision < $2
+                 ORDER BY r.revision DESC LIMIT $3",
                 &[&id, &below, &limit],
             )
             .await?;
         let mut items = rows
             .iter()
-            .map(|r| decode_summary(r.get(0)))
+            .map(|r| {
+                let row = RevisionRow {
+                    summary: decode_summary(r.get(0))?,
+                    demonstrations_blob: r.get(1),
+                    model_blob: r.get(2),
+                };
+                listed(row, r.get(3))
+            })
             .collect::<Result<Vec<_>, _>>()?;
         let next_page_token = if items.len() > page_size.max(1) {
             items.truncate(page_size.max(1));
@@ -911,6 +919,11 @@ async fn split_records(tx: &impl GenericClient) -> Result<u64, OpError> {
                     &stored.demonstrations_blob,
                     &stored.model_blob,
                 ],
+            )
+            .await?;
+            tx.execute(
+                "UPDATE lfd_skills SET summary = $2::text::jsonb WHERE id = $1 AND latest_revision = $3",
+                &[&id, &encode_summary(&record.summary())?, &revision],
             )
             .await?;
             moved += 1;

@@ -206,7 +206,8 @@ fn check_point(name: &'static str, v: &Option<Vec<f64>>, dim: usize) -> Result<(
     Ok(())
 }
 
-/// Validates the request against the model.
+/// Validates the request against the model: the model's shape, then
+/// [`ReproduceParams::validate`] for its dimension.
 pub fn validate_params(model: &TrainedModel, params: &ReproduceParams) -> Result<(), PlanError> {
     let dim = model.dim;
     if dim != 2 && dim != 3 || model.gmm.dim() != dim + 1 {
@@ -217,46 +218,67 @@ pub fn validate_params(model: &TrainedModel, params: &ReproduceParams) -> Result
             ),
         });
     }
-    if params.steps < 2 || params.steps > MAX_STEPS {
-        return Err(PlanError::InvalidParameter {
-            name: "steps",
-            problem: format!("must be between 2 and {MAX_STEPS}, got {}", params.steps),
-        });
+    params.validate(dim)
+}
+
+impl ReproduceParams {
+    /// Checks every parameter for a `dim`-D skill, before any model is read:
+    /// the ranges of `steps`, `tool_radius`, `margin` and `confidence`, the
+    /// start and goal points, each obstacle ([`Obstacle::validate`]) and that
+    /// obstacle ids are distinct. The one place these rules live: the service
+    /// adds only its own limits (how many steps and obstacles it serves).
+    pub fn validate(&self, dim: usize) -> Result<(), PlanError> {
+        if self.steps < 2 || self.steps > MAX_STEPS {
+            return Err(PlanError::InvalidParameter {
+                name: "steps",
+                problem: format!("must be between 2 and {MAX_STEPS}, got {}", self.steps),
+            });
+        }
+        if !(self.tool_radius.is_finite() && (0.0..=MAX_TOOL_RADIUS).contains(&self.tool_radius)) {
+            return Err(PlanError::InvalidParameter {
+                name: "tool_radius",
+                problem: format!(
+                    "must be a finite number in [0, {MAX_TOOL_RADIUS}] (metres), got {}",
+                    self.tool_radius
+                ),
+            });
+        }
+        if !(self.margin.is_finite() && (0.0..=MAX_MARGIN).contains(&self.margin)) {
+            return Err(PlanError::InvalidParameter {
+                name: "margin",
+                problem: format!(
+                    "must be a finite number in [0, {MAX_MARGIN}] (metres), got {}",
+                    self.margin
+                ),
+            });
+        }
+        if !(self.confidence.is_finite()
+            && self.confidence > 0.0
+            && self.confidence <= MAX_CONFIDENCE)
+        {
+            return Err(PlanError::InvalidParameter {
+                name: "confidence",
+                problem: format!(
+                    "must be a finite number in (0, {MAX_CONFIDENCE}] (standard deviations), got {}",
+                    self.confidence
+                ),
+            });
+        }
+        check_point("start", &self.start, dim)?;
+        check_point("goal", &self.goal, dim)?;
+        let mut seen = std::collections::HashSet::new();
+        for o in &self.obstacles {
+            if !seen.insert(o.id.as_str()) {
+                return Err(PlanError::InvalidParameter {
+                    name: "obstacles",
+                    problem: format!(
+                        "id {:?} is used twice; give every obstacle a distinct id",
+                        o.id
+                    ),
+                });
+            }
+            o.validate(dim)?;
+        }
+        Ok(())
     }
-    if !(params.tool_radius.is_finite() && (0.0..=MAX_TOOL_RADIUS).contains(&params.tool_radius)) {
-        return Err(PlanError::InvalidParameter {
-            name: "tool_radius",
-            problem: format!(
-                "must be a finite number in [0, {MAX_TOOL_RADIUS}] (metres), got {}",
-                params.tool_radius
-            ),
-        });
-    }
-    if !(params.margin.is_finite() && (0.0..=MAX_MARGIN).contains(&params.margin)) {
-        return Err(PlanError::InvalidParameter {
-            name: "margin",
-            problem: format!(
-                "must be a finite number in [0, {MAX_MARGIN}] (metres), got {}",
-                params.margin
-            ),
-        });
-    }
-    if !(params.confidence.is_finite()
-        && params.confidence > 0.0
-        && params.confidence <= MAX_CONFIDENCE)
-    {
-        return Err(PlanError::InvalidParameter {
-            name: "confidence",
-            problem: format!(
-                "must be a finite number in (0, {MAX_CONFIDENCE}] (standard deviations), got {}",
-                params.confidence
-            ),
-        });
-    }
-    check_point("start", &params.start, dim)?;
-    check_point("goal", &params.goal, dim)?;
-    for o in &params.obstacles {
-        o.validate(dim)?;
-    }
-    Ok(())
 }

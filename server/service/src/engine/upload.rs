@@ -7,10 +7,6 @@ use super::{DemoChunk, Engine, SampleSpace, UploadOutcome, stale};
 use crate::EngineError;
 use crate::names;
 
-fn finite(x: f64) -> bool {
-    x.is_finite()
-}
-
 impl Engine {
     /// Starts an upload into skill `name`. Push chunks with [`Upload::push`],
     /// then [`Upload::commit`]: all or nothing.
@@ -59,32 +55,7 @@ impl Engine {
         chunk: DemoChunk,
     ) -> Result<StoredDemonstration, EngineError> {
         let id = chunk.demonstration_id;
-        for (i, (t, values)) in chunk.samples.iter().enumerate() {
-            if !finite(*t) {
-                return Err(EngineError::InvalidArgument(format!(
-                    "demonstration {id} sample {i}: time {t} is not a finite number"
-                )));
-            }
-            if let Some(j) = values.iter().position(|v| !finite(*v)) {
-                return Err(EngineError::InvalidArgument(format!(
-                    "demonstration {id} sample {i}: value {j} is {} (NaN and infinities are not allowed)",
-                    values[j]
-                )));
-            }
-            if i > 0 && *t <= chunk.samples[i - 1].0 {
-                return Err(EngineError::InvalidArgument(format!(
-                    "demonstration {id} sample {i}: time {t} s is not after the previous sample's {} s; times must strictly increase",
-                    chunk.samples[i - 1].0
-                )));
-            }
-        }
-        if chunk.samples.len() < lfd_learn::demo::MIN_SAMPLES {
-            return Err(EngineError::InvalidArgument(format!(
-                "demonstration {id} has {} samples; at least {} are needed",
-                chunk.samples.len(),
-                lfd_learn::demo::MIN_SAMPLES
-            )));
-        }
+        lfd_learn::demo::validate_samples(&id, &chunk.samples)?;
         match chunk.space {
             SampleSpace::Task => {
                 if !chunk.joint_names.is_empty() {

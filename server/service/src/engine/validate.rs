@@ -1,9 +1,6 @@
 //! Checks of request parameters that run before any work or write.
-use std::collections::HashSet;
-
-use lfd_learn::{ComponentChoice, TrainConfig};
+use lfd_learn::TrainConfig;
 use lfd_plan::obstacle::MAX_COORDINATE;
-use lfd_plan::reproduce::{MAX_CONFIDENCE, MAX_MARGIN, MAX_TOOL_RADIUS};
 use lfd_plan::{Obstacle, ReproduceParams, Shape};
 use lfd_store::{RobotBinding, SkillRecord};
 
@@ -71,95 +68,13 @@ pub(super) fn check_page_token(token: Option<&str>) -> Result<(), EngineError> {
     }
 }
 
-/// Checks training options against their ranges and the data.
+/// Checks training options against their ranges and the data: the learn
+/// crate's rules ([`TrainConfig::validate_for`]), the one place they live.
 pub(super) fn validate_train_config(
     c: &TrainConfig,
     record: &SkillRecord,
 ) -> Result<(), EngineError> {
-    let bad = |m: String| Err(EngineError::InvalidArgument(m));
-    let (kmin, kmax) = match &c.components {
-        ComponentChoice::Fixed(k) => (*k, *k),
-        ComponentChoice::Select { min, max, .. } => (*min, *max),
-    };
-    if kmin == 0 || kmin > kmax {
-        return bad(format!(
-            "components: need 1 <= min <= max, got min {kmin}, max {kmax}"
-        ));
-    }
-    if kmax > 100 {
-        return bad(format!("components: at most 100, got {kmax}"));
-    }
-    if c.max_iter == 0 || c.max_iter > 100_000 {
-        return bad(format!(
-            "max_iterations must be 1..=100000, got {}",
-            c.max_iter
-        ));
-    }
-    if !(c.tolerance.is_finite() && c.tolerance > 0.0) {
-        return bad(format!(
-            "tolerance must be a positive number, got {}",
-            c.tolerance
-        ));
-    }
-    if !(c.reg_covar.is_finite() && c.reg_covar > 0.0) {
-        return bad(format!(
-            "regularization must be a positive number, got {}",
-            c.reg_covar
-        ));
-    }
-    if c.restarts == 0 || c.restarts > 100 {
-        return bad(format!("restarts must be 1..=100, got {}", c.restarts));
-    }
-    if c.align.resample_points < 2 || c.align.resample_points > 100_000 {
-        return bad(format!(
-            "resample_points must be 2..=100000, got {}",
-            c.align.resample_points
-        ));
-    }
-    if !(c.align.window.is_finite() && c.align.window > 0.0 && c.align.window <= 1.0) {
-        return bad(format!(
-            "dtw_window must be in (0, 1], got {}",
-            c.align.window
-        ));
-    }
-    let rows = record.demonstrations.len() * c.align.resample_points;
-    if kmax > rows {
-        return bad(format!(
-            "components: {kmax} components need at least {kmax} samples, but the skill has {} demonstrations x {} resampled points = {rows}; use fewer components or upload more demonstrations",
-            record.demonstrations.len(),
-            c.align.resample_points
-        ));
-    }
-    Ok(())
-}
-
-fn check_point(what: &str, v: &[f64], dim: usize) -> Result<(), EngineError> {
-    if v.len() != dim {
-        return Err(EngineError::InvalidArgument(format!(
-            "{what}: has {} numbers, the skill is {dim}-D",
-            v.len()
-        )));
-    }
-    if !v.iter().all(|x| x.is_finite()) {
-        return Err(EngineError::InvalidArgument(format!(
-            "{what}: every number must be finite"
-        )));
-    }
-    if let Some(i) = v.iter().position(|x| x.abs() > MAX_COORDINATE) {
-        return Err(EngineError::InvalidArgument(format!(
-            "{what}: coordinate {i} is {}, beyond the accepted range ±{MAX_COORDINATE} m",
-            v[i]
-        )));
-    }
-    Ok(())
-}
-
-/// Obstacle checks live with the obstacle type (`lfd_plan::Obstacle::validate`:
-/// lengths, finiteness, positive sizes, non-degenerate hulls); the message names
-/// the obstacle and the field.
-fn validate_obstacle(o: &Obstacle, dim: usize) -> Result<(), EngineError> {
-    o.validate(dim)
-        .map_err(|e| EngineError::InvalidArgument(e.to_string()))
+    Ok(c.validate_for(record.demonstrations.len())?)
 }
 
 /// Splits convex hulls given as one flat list of numbers (as they come off
@@ -184,15 +99,17 @@ pub fn split_flat_hulls(obstacles: &mut [Obstacle], dim: usize) -> Result<(), En
     Ok(())
 }
 
-/// Checks Reproduce parameters for a `dim`-D skill.
+/// Checks Reproduce parameters for a `dim`-D skill: this server's limits
+/// (`max_steps`, `max_obstacles`), then the planner's rules
+/// ([`ReproduceParams::validate`], the one place they live).
 pub(super) fn validate_reproduce(
     p: &ReproduceParams,
     dim: usize,
     limits: &Limits,
 ) -> Result<(), EngineError> {
-    if p.steps < 2 || p.steps > limits.max_steps {
+    if p.steps > limits.max_steps {
         return Err(EngineError::InvalidArgument(format!(
-            "steps must be 2..={}, got {}",
+            "invalid parameter steps: this server plans at most {} waypoints (max_steps), got {}",
             limits.max_steps, p.steps
         )));
     }
@@ -203,39 +120,5 @@ pub(super) fn validate_reproduce(
             p.obstacles.len()
         )));
     }
-    if let Some(s) = &p.start {
-        check_point("start", s, dim)?;
-    }
-    if let Some(g) = &p.goal {
-        check_point("goal", g, dim)?;
-    }
-    if !(p.tool_radius.is_finite() && (0.0..=MAX_TOOL_RADIUS).contains(&p.tool_radius)) {
-        return Err(EngineError::InvalidArgument(format!(
-            "tool_radius must be a finite number in [0, {MAX_TOOL_RADIUS}] (metres), got {}",
-            p.tool_radius
-        )));
-    }
-    if !(p.margin.is_finite() && (0.0..=MAX_MARGIN).contains(&p.margin)) {
-        return Err(EngineError::InvalidArgument(format!(
-            "margin must be a finite number in [0, {MAX_MARGIN}] (metres), got {}",
-            p.margin
-        )));
-    }
-    if !(p.confidence.is_finite() && p.confidence > 0.0 && p.confidence <= MAX_CONFIDENCE) {
-        return Err(EngineError::InvalidArgument(format!(
-            "confidence must be a finite number in (0, {MAX_CONFIDENCE}] (standard deviations), got {}",
-            p.confidence
-        )));
-    }
-    let mut seen = HashSet::new();
-    for o in &p.obstacles {
-        if !seen.insert(o.id.as_str()) {
-            return Err(EngineError::InvalidArgument(format!(
-                "obstacle id {} is used twice; give every obstacle a distinct id",
-                crate::names::quote(&o.id)
-            )));
-        }
-        validate_obstacle(o, dim)?;
-    }
-    Ok(())
+    Ok(p.validate(dim)?)
 }
