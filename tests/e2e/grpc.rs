@@ -845,7 +845,15 @@ async fn binary_restart_persistence_sigterm_and_health_command() {
         "health must fail when the server is gone"
     );
 
-    let srv2 = Spawned::start(&store, &[]);
+    // The restart compacts the store file first; nothing in it changes.
+    let srv2 = Spawned::start(&store, &["--compact-store"]);
+    assert!(
+        srv2.logs()
+            .iter()
+            .any(|l| l.contains("compacted the store file")),
+        "{:?}",
+        srv2.logs()
+    );
     let mut c = connect(&srv2.url()).await;
     assert_eq!(version(&mut c, "keep").await, (s.revision, s.etag.clone()));
     let r2 = c

@@ -62,7 +62,8 @@ pub struct BenchArgs {
     #[arg(long, value_name = "N")]
     pub store_scale: Option<usize>,
     /// With --store-scale: the store to fill, an empty PostgreSQL database
-    /// (`postgres://…`); default a temporary embedded store.
+    /// (`postgres://…`) or a new embedded store file; default a temporary
+    /// embedded store.
     #[arg(long, value_name = "URL", requires = "store_scale")]
     pub store: Option<String>,
     /// With --store-scale: revisions per skill.

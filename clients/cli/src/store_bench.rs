@@ -177,7 +177,17 @@ pub async fn run(a: &BenchArgs, skills: usize, ui: &Ui) -> Result<Value> {
     let result = measure(&srv, store, skills, revisions, ui).await;
     srv.shutdown().await;
     let mut v = result?;
-    v["store"] = json!(if a.store.is_some() {
+    if !spec.starts_with("postgres") {
+        // What `lfd-server --compact-store` gives back once the server is gone.
+        let path = spec.clone();
+        let (_, after) =
+            tokio::task::spawn_blocking(move || lfd_store::embedded::EmbeddedStore::compact(path))
+                .await??;
+        let raw = v["raw_demonstration_bytes"].as_f64().unwrap_or(1.0);
+        v["compacted_disk_bytes"] = json!(after);
+        v["compacted_disk_over_raw"] = json!(after as f64 / raw);
+    }
+    v["store"] = json!(if spec.starts_with("postgres") {
         "postgres"
     } else {
         "embedded"
@@ -355,5 +365,11 @@ pub fn table(v: &Value) -> String {
         st["revisions"],
         st["blobs"],
     ));
+    if let Some(c) = v["compacted_disk_over_raw"].as_f64() {
+        s.push_str(&format!(
+            "after `lfd-server --compact-store`: {:.1} MB, {c:.2}× the raw demonstrations\n",
+            v["compacted_disk_bytes"].as_f64().unwrap_or(0.0) / 1e6
+        ));
+    }
     s
 }

@@ -161,6 +161,15 @@ fn report_to_pb(r: &TrainingReport, train_seconds: f64) -> pb::TrainingReport {
     }
 }
 
+/// The wire's sample space of a stored demonstration.
+fn space_to_pb(joint_space: bool) -> i32 {
+    if joint_space {
+        pb::SampleSpace::Joint as i32
+    } else {
+        pb::SampleSpace::Task as i32
+    }
+}
+
 /// A listed revision to the wire: no demonstration summaries, no model
 /// parameters (ListSkills, ListSkillRevisions).
 pub fn summary_to_pb(r: &SkillSummary) -> pb::Skill {
@@ -197,11 +206,7 @@ pub fn skill_to_pb(r: &SkillRecord) -> pb::Skill {
                 id: d.demo.id().to_string(),
                 samples: d.demo.len() as i32,
                 duration: d.demo.duration(),
-                space: if d.joint_space {
-                    pb::SampleSpace::Joint
-                } else {
-                    pb::SampleSpace::Task
-                } as i32,
+                space: space_to_pb(d.joint_space),
             })
             .collect(),
         model: r.model.as_ref().map(model_to_pb),
@@ -340,11 +345,7 @@ pub fn listing_to_pb(l: &engine::DemonstrationListing) -> pb::ListDemonstrations
                     dtw_distance: a.dtw_distance,
                     outlier: a.outlier,
                     outlier_score: a.score,
-                    space: if d.joint_space {
-                        pb::SampleSpace::Joint
-                    } else {
-                        pb::SampleSpace::Task
-                    } as i32,
+                    space: space_to_pb(d.joint_space),
                 }
             })
             .collect(),

@@ -67,6 +67,12 @@ struct Cli {
     /// PostgreSQL). The server's memory levels off at about this plus its own.
     #[arg(long, env = "LFD_STORE_CACHE_BYTES", default_value_t = lfd_store::embedded::DEFAULT_CACHE_BYTES)]
     store_cache_bytes: usize,
+    /// Compact the embedded store file before serving: give the free pages
+    /// that many writes leave in it back to the file system (the file is
+    /// opened alone; takes about a second per 200 MB). Refused for PostgreSQL
+    /// (its own VACUUM does this).
+    #[arg(long, env = "LFD_COMPACT_STORE")]
+    compact_store: bool,
     /// Export OpenTelemetry traces over OTLP/gRPC to this collector
     /// (`http://HOST:4317`; off unless given).
     #[arg(long, env = "LFD_OTLP_ENDPOINT")]
@@ -235,6 +241,39 @@ async fn run(cli: Cli) -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    if cli.compact_store {
+        if cli.store.starts_with("postgres://") || cli.store.starts_with("postgresql://") {
+            eprintln!(
+                "lfd-server: --compact-store applies to the embedded store only; PostgreSQL reclaims space with VACUUM"
+            );
+            return ExitCode::from(2);
+        }
+        let path = cli
+            .store
+            .strip_prefix("redb://")
+            .unwrap_or(&cli.store)
+            .to_string();
+        match tokio::task::spawn_blocking(move || lfd_store::embedded::EmbeddedStore::compact(path))
+            .await
+        {
+            Ok(Ok((before, after))) => {
+                tracing::info!(
+                    before_bytes = before,
+                    after_bytes = after,
+                    "compacted the store file"
+                )
+            }
+            Ok(Err(e)) => {
+                tracing::error!("{e}");
+                eprintln!("lfd-server: {e}");
+                return ExitCode::from(2);
+            }
+            Err(e) => {
+                eprintln!("lfd-server: store compaction failed: {e}");
+                return ExitCode::from(2);
+            }
+        }
+    }
     let store =
         match lfd_service::server::open_store_with_cache(&cli.store, cli.store_cache_bytes).await {
             Ok(s) => s,

@@ -160,6 +160,30 @@ impl EmbeddedStore {
         })
     }
 
+    /// Compacts the store file at `path` (which no process may have open):
+    /// moves every page towards the start, packs partly filled pages and
+    /// truncates the free space. A file that has grown through many writes
+    /// carries free pages that later writes reuse; compaction gives them back
+    /// to the file system. Opens (and migrates) the file first; returns its
+    /// size in bytes before and after.
+    pub fn compact(path: impl AsRef<Path>) -> Result<(u64, u64), StoreError> {
+        let path = path.as_ref();
+        let size = |p: &Path| {
+            std::fs::metadata(p)
+                .map(|m| m.len())
+                .map_err(|e| StoreError::Internal(format!("cannot read {}: {e}", p.display())))
+        };
+        let store = Self::open(path)?;
+        let before = size(path)?;
+        let mut db = Arc::into_inner(store.db).ok_or_else(|| {
+            StoreError::Internal("the store is still in use; compact it before serving".into())
+        })?;
+        db.compact(redb::CompactionMode::Maximum)
+            .map_err(|e| StoreError::Internal(format!("cannot compact {}: {e}", path.display())))?;
+        drop(db);
+        Ok((before, size(path)?))
+    }
+
     /// Path of the store file.
     pub fn path(&self) -> &Path {
         &self.path
@@ -656,19 +680,40 @@ mod tests {
 
     fn rec(id: &str, description: &str) -> SkillRecord {
         SkillRecord {
-            id: id.into(),
-            revision: 0,
-            etag: String::new(),
-            create_time_ms: 0,
-            update_time_ms: 0,
             description: description.into(),
-            dimension: 2,
-            robot: None,
-            demonstrations: vec![],
-            model: None,
-            train_seconds: 0.0,
-            aliases: BTreeMap::new(),
+            ..crate::conformance::record(id)
         }
+    }
+
+    #[test]
+    fn compaction_keeps_everything_and_returns_free_space() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("c.redb");
+        let kept = rt().block_on(async {
+            let s = EmbeddedStore::open(&path).unwrap();
+            for i in 0..40 {
+                let mut r = rec(&format!("s{i}"), "x");
+                r.demonstrations = vec![crate::conformance::awkward_demo("d", i as f64)];
+                s.create(r).await.unwrap();
+            }
+            for i in 0..30 {
+                s.delete(&format!("s{i}"), None).await.unwrap();
+            }
+            let mut kept = vec![];
+            for i in 30..40 {
+                kept.push(s.get(&format!("s{i}"), None).await.unwrap());
+            }
+            kept
+        });
+        let (before, after) = EmbeddedStore::compact(&path).unwrap();
+        assert!(after < before, "{before} -> {after}");
+        rt().block_on(async {
+            let s = EmbeddedStore::open(&path).unwrap();
+            for r in &kept {
+                assert_eq!(&s.get(&r.id, None).await.unwrap(), r);
+            }
+            assert_eq!(s.stats().await.unwrap().skills, 10);
+        });
     }
 
     #[test]
