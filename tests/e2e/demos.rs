@@ -485,3 +485,174 @@ async fn cli_demo_list_rm_and_train_flags() {
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(stderr(&o).contains("FAILED_PRECONDITION"), "{}", stderr(&o));
 }
+
+/// Joint-space demonstrations (`right_j0..6`, as a hand-guided Sawyer records
+/// them) through the whole path: upload onto a skill bound to the Sawyer and
+/// a table, FK into the table frame, training, and a whole-arm reproduction
+/// around a flat obstacle on the path, whose joint trajectory puts the tool,
+/// by FK of its joints, on the planned path with the tool pointing down.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn joint_space_demonstrations_train_and_reproduce_with_the_whole_arm() {
+    use lfd_kinematics::nalgebra::Vector3;
+    use lfd_kinematics::{IkTarget, OrientationTarget, sawyer};
+    let srv = InProc::start().await;
+    let mut c = srv.client().await;
+    let table = [0.65, 0.0, 0.05];
+    c.create_skill(pb::CreateSkillRequest {
+        skill_id: "taught".into(),
+        skill: Some(pb::Skill {
+            dimension: 2,
+            robot: Some(pb::RobotBinding {
+                model: "sawyer".into(),
+                urdf: String::new(),
+                tip_frame: "right_hand".into(),
+                table: Some(pb::TableFrame {
+                    origin: table.to_vec(),
+                    yaw: 0.0,
+                }),
+            }),
+            ..Default::default()
+        }),
+    })
+    .await
+    .unwrap();
+
+    // Three taught sweeps over the table, recorded as joint angles (IK of the
+    // tool path, tool down, each sample seeded from the previous one).
+    let chain = sawyer::chain("right_hand").unwrap();
+    let opts = sawyer::ik_options();
+    let mut uploads = vec![];
+    let mut task_paths = vec![];
+    for k in 0..3 {
+        let n = 50;
+        let path: Vec<(f64, [f64; 2])> = (0..n)
+            .map(|i| {
+                let s = i as f64 / (n - 1) as f64;
+                let bump = 0.03 * (std::f64::consts::PI * s).sin() * (1.0 + 0.2 * k as f64);
+                (4.0 * s, [-0.12 + 0.24 * s, -0.1 + 0.2 * s + bump])
+            })
+            .collect();
+        let targets: Vec<IkTarget> = path
+            .iter()
+            .map(|(_, p)| IkTarget {
+                position: Vector3::new(table[0] + p[0], table[1] + p[1], table[2]),
+                orientation: OrientationTarget::Full(sawyer::tool_down(0.0)),
+            })
+            .collect();
+        let joints = chain.ik_path(&targets, &sawyer::NEUTRAL, &opts).unwrap();
+        uploads.push(pb::UploadDemonstrationsRequest {
+            skill: "skills/taught".into(),
+            chunk: Some(pb::DemonstrationChunk {
+                demonstration_id: format!("hand-{k}"),
+                space: pb::SampleSpace::Joint as i32,
+                joint_names: sawyer::JOINT_NAMES.iter().map(|s| s.to_string()).collect(),
+                samples: path
+                    .iter()
+                    .zip(&joints)
+                    .map(|((t, _), q)| pb::Sample {
+                        t: *t,
+                        values: q.q.clone(),
+                    })
+                    .collect(),
+            }),
+            ..Default::default()
+        });
+        task_paths.push(path);
+    }
+    let up = c
+        .upload_demonstrations(futures::stream::iter(uploads))
+        .await
+        .unwrap()
+        .into_inner();
+    let skill = up.skill.unwrap();
+    assert_eq!(skill.demonstrations.len(), 3);
+    assert!(
+        skill
+            .demonstrations
+            .iter()
+            .all(|d| d.space == pb::SampleSpace::Joint as i32 && d.samples == 50)
+    );
+    // The server's FK put the samples back on the taught path, in the table frame.
+    let listed = c
+        .list_demonstrations(pb::ListDemonstrationsRequest {
+            name: "skills/taught".into(),
+            ..Default::default()
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(listed.demonstrations.len(), 3);
+    for d in &listed.demonstrations {
+        assert!(
+            (d.duration_s - 4.0).abs() < 1e-9,
+            "{}: {} s",
+            d.id,
+            d.duration_s
+        );
+    }
+
+    let mut stream = c
+        .train_skill(pb::TrainSkillRequest {
+            name: "skills/taught".into(),
+            config: Some(pb::TrainingConfig {
+                components: Some(pb::training_config::Components::FixedComponents(3)),
+                ..Default::default()
+            }),
+            ..Default::default()
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    while stream.message().await.unwrap().is_some() {}
+
+    let r = c
+        .reproduce(pb::ReproduceRequest {
+            name: "skills/taught".into(),
+            obstacles: vec![pb::Obstacle {
+                id: "coaster".into(),
+                height: Some(0.005),
+                shape: Some(pb::obstacle::Shape::Sphere(pb::Sphere {
+                    center: vec![0.0, 0.02],
+                    radius: 0.015,
+                })),
+            }],
+            whole_arm: true,
+            ..Default::default()
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let v = r.verification.clone().unwrap();
+    assert!(v.success, "{}", v.reason);
+    assert!(v.min_clearance >= 0.001 - 1e-9, "{}", v.min_clearance);
+    let arm = v.arm_min_clearance.expect("whole-arm clearance");
+    assert!(arm >= 0.001 - 1e-9, "{arm} at {}", v.worst_link);
+    // The start is the taught one: the mean of the demonstrations' first samples.
+    let start = &r.trajectory[0].position;
+    assert!(
+        (start[0] + 0.12).abs() < 2e-3 && (start[1] + 0.1).abs() < 2e-3,
+        "{start:?}"
+    );
+    let jt = r
+        .joint_trajectory
+        .expect("joint trajectory of a whole-arm answer");
+    assert_eq!(jt.joint_names.len(), 7);
+    assert_eq!(jt.points.len(), r.trajectory.len());
+    assert!(
+        jt.max_tool_tilt <= 1f64.to_radians(),
+        "{}",
+        jt.max_tool_tilt
+    );
+    for (p, w) in jt.points.iter().zip(&r.trajectory) {
+        let tool = chain.fk(&p.positions).unwrap().translation.vector;
+        let d = ((tool.x - table[0] - w.position[0]).powi(2)
+            + (tool.y - table[1] - w.position[1]).powi(2)
+            + (tool.z - table[2]).powi(2))
+        .sqrt();
+        assert!(
+            d < 2e-3,
+            "FK of the joints is {d} m from the waypoint at {} s",
+            w.t
+        );
+    }
+}
