@@ -11,6 +11,12 @@
 //! Scenes whose start or goal lies inside a grown obstacle are infeasible
 //! and left out. Every success is re-checked independently by dense
 //! sampling (0.1 mm) of every segment against analytic distances.
+//!
+//! Environment: `LFD_TUNE='{"end_blend": 0.2}'` overrides planner constants;
+//! `UNSEEN_DUMP=DIR` writes every scene as a scenario file
+//! (`DIR/case-N.json`, for `lfd scenario run FILE --plot`); `UNSEEN_DEBUG`
+//! prints where a large turn lies; `UNSEEN_ACCEL` prints each scene's kind
+//! and the peak accelerations of the answer and of the reference.
 use lfd_plan::{Method, Obstacle, Reproduction, Shape, path_smoothness};
 use lfd_scenario::Scenario;
 use nalgebra::{UnitQuaternion, Vector3};
@@ -264,7 +270,7 @@ fn main() {
             let g = p.goal.clone().unwrap_or(model.goal.clone());
             p.goal = Some(g.iter().map(|x| x + rng.range(-0.04, 0.04)).collect());
         }
-        let base = lfd_plan::reproduce(model, &p).expect("reference");
+        let base = lfd_plan::reproduce_with(model, &p, &tuning).expect("reference");
         let refp: Vec<Vec<f64>> = base.reference.iter().map(|w| w.position.clone()).collect();
         let steps = refp.len();
         let count = match kind {
@@ -325,6 +331,71 @@ fn main() {
             infeasible += 1;
             continue;
         }
+        if let Some(dir) = std::env::var_os("UNSEEN_DUMP") {
+            // the scene as a scenario file, for `lfd scenario run FILE --plot`
+            let obstacles: Vec<serde_json::Value> = p
+                .obstacles
+                .iter()
+                .map(|o| {
+                    let shape = match &o.shape {
+                        Shape::Sphere { center, radius } => {
+                            serde_json::json!({"sphere": {"center": center, "radius": radius}})
+                        }
+                        Shape::Box { center, half_extents, yaw, orientation } => {
+                            if dim == 2 {
+                                serde_json::json!({"box": {"center": center, "half_extents": half_extents, "yaw": yaw}})
+                            } else {
+                                let q = orientation.unwrap_or([0.0, 0.0, 0.0, 1.0]);
+                                serde_json::json!({"box": {"center": center, "half_extents": half_extents, "orientation": q}})
+                            }
+                        }
+                        Shape::Capsule { a, b, radius } => {
+                            serde_json::json!({"capsule": {"a": a, "b": b, "radius": radius}})
+                        }
+                        Shape::ConvexHull { .. } => serde_json::json!(null),
+                    };
+                    let mut v = shape;
+                    v["id"] = serde_json::json!(o.id);
+                    v
+                })
+                .collect();
+            let demos: Vec<serde_json::Value> = s
+                .demonstrations
+                .iter()
+                .map(|(id, rows)| serde_json::json!({"id": id, "samples": rows}))
+                .collect();
+            let file = serde_json::json!({
+                "name": format!("case-{case}"),
+                "dimension": dim,
+                "demonstrations": demos,
+                "train": match &s.train {
+                    lfd_scenario::TrainSpec::Components(k) => {
+                        serde_json::json!({"components": k, "seed": s.seed})
+                    }
+                    lfd_scenario::TrainSpec::Select { criterion, min_components, max_components } => {
+                        serde_json::json!({
+                            "criterion": if matches!(criterion, lfd_learn::Criterion::Aic) { "aic" } else { "bic" },
+                            "min_components": min_components,
+                            "max_components": max_components,
+                            "seed": s.seed,
+                        })
+                    }
+                },
+                "start": p.start,
+                "goal": p.goal,
+                "tool_radius": p.tool_radius,
+                "margin": p.margin,
+                "steps": p.steps,
+                "confidence": p.confidence,
+                "obstacles": obstacles,
+            });
+            let mut file = file;
+            file.as_object_mut()
+                .expect("object")
+                .retain(|_, v| !v.is_null());
+            let path = std::path::Path::new(&dir).join(format!("case-{case}.json"));
+            std::fs::write(&path, file.to_string()).expect("write the scene");
+        }
         let rt: Vec<f64> = base.reference.iter().map(|w| w.t).collect();
         let rs = path_smoothness(&rt, &refp);
         for (mi, (m, name)) in METHODS.iter().enumerate() {
@@ -383,6 +454,12 @@ fn main() {
                         .sqrt(),
                     rs.max_turn.to_degrees(),
                     q.obstacles
+                );
+            }
+            if mi == 0 && std::env::var_os("UNSEEN_ACCEL").is_some() {
+                eprintln!(
+                    "ACCEL {case} {} {:.4} {:.4} {ratio:.3}",
+                    kind, sm.peak_acceleration, rs.peak_acceleration
                 );
             }
             if mi == 0 && (!v.success || reversal) {

@@ -11,10 +11,12 @@
 //!    evenly spaced phases s ∈ [0, 1] (t = s · duration). A new start or goal
 //!    is absorbed near the ends only:
 //!    x_ref(s) = x̂(s) + w₀(s)(start − x̂(0)) + w₁(s)(goal − x̂(1)),
-//!    w₀ falling from 1 to 0 and w₁ rising from 0 to 1 over
-//!    [`Tuning::end_blend`] of the phase (quintic smoothstep). This is the
-//!    "unadjusted reference" every deviation is measured against, and the
-//!    answer of [`Method::None`].
+//!    w₀ falling from 1 to 0 and w₁ rising from 0 to 1 (quintic
+//!    smoothstep) over a window of the phase: [`Tuning::end_blend`] for a
+//!    near start or goal, longer (up to [`Tuning::max_end_blend`]) for a far
+//!    one, so that the offset does not bend the reference into a hook. This
+//!    is the "unadjusted reference" every deviation is measured against, and
+//!    the answer of [`Method::None`].
 //! 4. **Avoidance**, by [`Method`] (see there for the maths): the adaptive
 //!    method ([`adaptive`]) or a baseline ([`baselines`]: classic APF and
 //!    the paper's Eq. 27 taken literally).

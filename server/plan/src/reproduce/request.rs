@@ -99,8 +99,18 @@ pub struct Tuning {
     /// Planned clearance beyond the margin, so that an independent check with
     /// slightly different geometry still sees the margin kept, metres.
     pub plan_epsilon: f64,
-    /// Fraction of the phase over which a new start or goal is absorbed.
+    /// Shortest fraction of the phase over which a new start or goal is
+    /// absorbed (and over which the obstacle field fades at the ends).
     pub end_blend: f64,
+    /// Longest such fraction: a far start or goal is absorbed over a longer
+    /// window, up to this, so that the reference does not hook.
+    pub max_end_blend: f64,
+    /// A blend window is long enough when the reference in it turns at most
+    /// this much more than the GMR mean there, radians.
+    pub blend_turn_slack: f64,
+    /// ... and whose total turning exceeds the GMR mean's there by at most
+    /// this, radians.
+    pub blend_total_turn_slack: f64,
     /// Relative weight λ of the components' stiffness 1/σ² in the push (modified APF default law).
     pub stiffness: f64,
     /// Largest factor by which a push is scaled to reach every needed lift.
@@ -144,6 +154,9 @@ impl Default for Tuning {
             d_th: 0.003,
             plan_epsilon: 5e-5,
             end_blend: 0.15,
+            max_end_blend: 1.0,
+            blend_turn_slack: 10f64.to_radians(),
+            blend_total_turn_slack: 0.8,
             stiffness: 1e-3,
             max_raise: 3.0,
             smoothing_length: 0.03,
