@@ -306,9 +306,11 @@ async fn measure(
             "blobs": stats.blobs,
             "blob_bytes": stats.blob_bytes,
             "disk_bytes": stats.disk_bytes,
+            "file_bytes": stats.file_bytes,
         },
         "raw_demonstration_bytes": raw,
         "disk_over_raw": stats.disk_bytes as f64 / raw as f64,
+        "file_over_raw": stats.file_bytes as f64 / raw as f64,
         "list_page_50": latency(pages),
         "get_skill": latency(gets),
         "reproduce_one_skill_stored": reproduce_small,
@@ -358,8 +360,9 @@ pub fn table(v: &Value) -> String {
     }
     let st = &v["stats"];
     s.push_str(&format!(
-        "\nstore on disk {:.1} MB for {:.1} MB of raw demonstrations: {:.2}× ({} revisions, {} blobs)\n",
+        "\nstore on disk {:.1} MB (file length {:.1} MB) for {:.1} MB of raw demonstrations: {:.2}× ({} revisions, {} blobs)\n",
         st["disk_bytes"].as_f64().unwrap_or(0.0) / 1e6,
+        st["file_bytes"].as_f64().unwrap_or(0.0) / 1e6,
         v["raw_demonstration_bytes"].as_f64().unwrap_or(0.0) / 1e6,
         v["disk_over_raw"].as_f64().unwrap_or(0.0),
         st["revisions"],

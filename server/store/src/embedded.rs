@@ -657,11 +657,25 @@ impl SkillStore for EmbeddedStore {
                     .map_err(internal)?
                     .map(|g| g.value())
                     .unwrap_or(0),
-                disk_bytes: std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0),
+                disk_bytes: file_sizes(&path).1,
+                file_bytes: file_sizes(&path).0,
             })
         })
         .await
     }
+}
+
+/// Length of the file at `path` and the bytes of the blocks it occupies
+/// (they differ for a sparse file), 0 and 0 if it cannot be read.
+fn file_sizes(path: &Path) -> (u64, u64) {
+    let Ok(m) = std::fs::metadata(path) else {
+        return (0, 0);
+    };
+    #[cfg(unix)]
+    let on_disk = std::os::unix::fs::MetadataExt::blocks(&m) * 512;
+    #[cfg(not(unix))]
+    let on_disk = m.len();
+    (m.len(), on_disk)
 }
 
 #[cfg(test)]
@@ -712,8 +726,30 @@ mod tests {
             for r in &kept {
                 assert_eq!(&s.get(&r.id, None).await.unwrap(), r);
             }
-            assert_eq!(s.stats().await.unwrap().skills, 10);
+            let st = s.stats().await.unwrap();
+            assert_eq!(st.skills, 10);
+            assert_eq!(st.file_bytes, after);
+            assert!(
+                st.disk_bytes >= st.blob_bytes && st.blob_bytes > 0,
+                "{st:?}: the blocks on disk hold less than the blobs"
+            );
         });
+    }
+
+    #[test]
+    fn a_sparse_file_counts_its_blocks_not_its_length() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("sparse");
+        let f = std::fs::File::create(&path).unwrap();
+        f.set_len(64 << 20).unwrap();
+        drop(f);
+        let (len, on_disk) = super::file_sizes(&path);
+        assert_eq!(len, 64 << 20);
+        assert!(
+            on_disk < len / 2,
+            "{on_disk} bytes on disk for an unwritten file"
+        );
+        assert_eq!(super::file_sizes(&dir.path().join("absent")), (0, 0));
     }
 
     #[test]

@@ -139,9 +139,16 @@ pub struct StoreStats {
     pub blobs: u64,
     /// Bytes of those blobs.
     pub blob_bytes: u64,
-    /// Bytes the whole store takes on disk (the embedded file; the PostgreSQL
-    /// database, indexes and TOAST included).
+    /// Bytes the whole store takes on disk: the blocks the file system has
+    /// given the embedded file, or the PostgreSQL database with its indexes
+    /// and TOAST.
     pub disk_bytes: u64,
+    /// Length of the embedded store file. The embedded engine doubles the
+    /// file's length when it runs out of pages (below 4 GiB), and the part
+    /// not yet written takes no blocks on disk (a sparse file), so the length
+    /// can exceed `disk_bytes` by up to the whole store. PostgreSQL: equal to
+    /// `disk_bytes`.
+    pub file_bytes: u64,
 }
 
 /// What can go wrong in the store.

@@ -879,6 +879,7 @@ impl PostgresStore {
             blobs: n(2),
             blob_bytes: n(3),
             disk_bytes: n(4),
+            file_bytes: n(4),
         })
     }
 }
