@@ -109,18 +109,51 @@ impl ArmGeometry {
         q: &[f64],
         obstacles: &[ArmObstacle],
     ) -> Result<Vec<Vec<f64>>, KinematicsError> {
-        chain.check(q)?;
-        let frames = chain.path_frames(q);
         let mut out = vec![vec![f64::INFINITY; obstacles.len()]; self.links.len()];
+        self.fold_clearances(chain, q, obstacles, &mut out)?;
+        Ok(out)
+    }
+
+    /// Lowers `table[link][obstacle]` to the signed distance of that link to
+    /// that obstacle at joint values `q` where it is smaller: the minimum over
+    /// many configurations, folded one configuration at a time. A pair whose
+    /// bounding spheres are already at least the slot's value apart is
+    /// skipped: the sphere distance |c₁ − c₂| − r₁ − r₂ is a lower bound of
+    /// the signed distance (also of a penetration, which separating the
+    /// spheres would end), so the minimum is exact.
+    pub fn fold_clearances(
+        &self,
+        chain: &Chain,
+        q: &[f64],
+        obstacles: &[ArmObstacle],
+        table: &mut [Vec<f64>],
+    ) -> Result<(), KinematicsError> {
+        chain.check(q)?;
+        if table.len() != self.links.len() || table.iter().any(|r| r.len() != obstacles.len()) {
+            return Err(KinematicsError::Collision(format!(
+                "a clearance table of {} links × {} obstacles is needed",
+                self.links.len(),
+                obstacles.len()
+            )));
+        }
+        let frames = chain.path_frames(q);
+        let bounds: Vec<_> = obstacles
+            .iter()
+            .map(|o| o.shape.compute_bounding_sphere(&o.pose))
+            .collect();
         for p in &self.prims {
             let pose = anchor_pose(&frames, p.anchor) * p.local;
-            for (oi, o) in obstacles.iter().enumerate() {
+            let c = pose * p.center;
+            for (oi, (o, b)) in obstacles.iter().zip(&bounds).enumerate() {
+                let slot = &mut table[p.link][oi];
+                if (c - b.center).norm() - p.radius - b.radius >= *slot {
+                    continue;
+                }
                 let d = crate::signed_distance(&pose, &p.shape, &o.pose, &o.shape)?;
-                let slot = &mut out[p.link][oi];
                 *slot = slot.min(d);
             }
         }
-        Ok(out)
+        Ok(())
     }
 }
 
@@ -417,5 +450,77 @@ impl Chain {
             });
         }
         Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{ArmGeometry, ArmObstacle, anchor_pose};
+    use crate::sawyer;
+    use nalgebra::Isometry3;
+    use parry3d_f64::shape::SharedShape;
+    use proptest::prelude::*;
+
+    fn boxes(centres: &[(f64, f64, f64)]) -> Vec<ArmObstacle> {
+        centres
+            .iter()
+            .enumerate()
+            .map(|(i, &(x, y, z))| ArmObstacle {
+                id: format!("b{i}"),
+                pose: Isometry3::translation(x, y, z),
+                shape: SharedShape::cuboid(0.08, 0.05, 0.15),
+            })
+            .collect()
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 48, rng_seed: proptest::test_runner::RngSeed::Fixed(17), ..ProptestConfig::default() })]
+
+        /// The folded minimum with the bounding-sphere skip equals the
+        /// minimum of every pair's signed distance computed one by one.
+        #[test]
+        fn folding_skips_nothing_that_would_lower_a_clearance(
+            qs in proptest::collection::vec(proptest::collection::vec(-1.5f64..1.5, 7), 1..6),
+            centres in proptest::collection::vec((0.2f64..0.9, -0.5f64..0.5, -0.2f64..0.6), 1..4),
+        ) {
+            let chain = sawyer::chain(sawyer::TIP_FRAME).unwrap();
+            let geom = ArmGeometry::new(&chain, &[]);
+            let obstacles = boxes(&centres);
+            let qs: Vec<Vec<f64>> = qs
+                .into_iter()
+                .map(|q| {
+                    q.iter()
+                        .zip(chain.limits())
+                        .map(|(v, l)| v.clamp(l.lower, l.upper))
+                        .collect()
+                })
+                .collect();
+            let mut folded = vec![vec![f64::INFINITY; obstacles.len()]; geom.links().len()];
+            let mut brute = folded.clone();
+            for q in &qs {
+                geom.fold_clearances(&chain, q, &obstacles, &mut folded).unwrap();
+                let frames = chain.path_frames(q);
+                for p in &geom.prims {
+                    let pose = anchor_pose(&frames, p.anchor) * p.local;
+                    for (oi, o) in obstacles.iter().enumerate() {
+                        let d = crate::signed_distance(&pose, &p.shape, &o.pose, &o.shape).unwrap();
+                        brute[p.link][oi] = brute[p.link][oi].min(d);
+                    }
+                }
+            }
+            prop_assert_eq!(folded, brute);
+        }
+    }
+
+    #[test]
+    fn a_table_of_the_wrong_shape_is_refused() {
+        let chain = sawyer::chain(sawyer::TIP_FRAME).unwrap();
+        let geom = ArmGeometry::new(&chain, &[]);
+        let obstacles = boxes(&[(0.6, 0.0, 0.1)]);
+        let mut table = vec![vec![f64::INFINITY; 2]; geom.links().len()];
+        let err = geom
+            .fold_clearances(&chain, &sawyer::NEUTRAL, &obstacles, &mut table)
+            .unwrap_err();
+        assert!(err.to_string().contains("1 obstacles"), "{err}");
     }
 }

@@ -304,13 +304,9 @@ impl WholeArm {
         let links = self.geometry.links();
         let mut table = vec![vec![f64::INFINITY; shapes.len()]; links.len()];
         let mut fold = |q: &[f64]| -> Result<(), ArmError> {
-            let c = self.geometry.clearances(chain, q, shapes).map_err(err)?;
-            for (row, crow) in table.iter_mut().zip(c) {
-                for (slot, d) in row.iter_mut().zip(crow) {
-                    *slot = slot.min(d);
-                }
-            }
-            Ok(())
+            self.geometry
+                .fold_clearances(chain, q, shapes, &mut table)
+                .map_err(err)
         };
         if !shapes.is_empty() {
             for (k, q) in qs.iter().enumerate() {
