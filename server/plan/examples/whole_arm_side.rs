@@ -1,7 +1,7 @@
 //! Front view of the Sawyer along a table sweep beside a tall box, plain IK
 //! ("before") and the null-space avoidance ("after"), as one SVG:
 //! `cargo run --release -p lfd-plan --example whole_arm_side -- OUT.svg`.
-//! Prints the clearances and the planning time.
+//! Prints the clearances and the planning time (median of 15 plans).
 use lfd_kinematics::nalgebra::{Point3, Vector3};
 use lfd_kinematics::parry3d_f64::shape::TypedShape;
 use lfd_kinematics::sawyer;
@@ -133,11 +133,20 @@ fn main() {
     let before = arm
         .plan(&path, &obs, &heights, MARGIN, ArmMode::Plain)
         .unwrap();
-    let t = std::time::Instant::now();
-    let after = arm
-        .plan(&path, &obs, &heights, MARGIN, ArmMode::Avoid)
-        .unwrap();
-    let took = t.elapsed().as_secs_f64();
+    // the median of 15 plans: one plan is too short to time alone
+    let mut times = Vec::new();
+    let mut after = None;
+    for _ in 0..15 {
+        let t = std::time::Instant::now();
+        after = Some(
+            arm.plan(&path, &obs, &heights, MARGIN, ArmMode::Avoid)
+                .unwrap(),
+        );
+        times.push(t.elapsed().as_secs_f64());
+    }
+    times.sort_by(f64::total_cmp);
+    let took = times[times.len() / 2];
+    let after = after.expect("planned");
     println!(
         "plain IK: closest {} at {:.1} mm ({}); avoidance: closest {} at {:.1} mm ({}), tool tilt {:.4} deg, {:.1} ms for {} waypoints",
         before.worst_link,
