@@ -635,6 +635,7 @@ async fn joint_space_demonstrations_train_and_reproduce_with_the_whole_arm() {
     );
     let jt = r
         .joint_trajectory
+        .clone()
         .expect("joint trajectory of a whole-arm answer");
     assert_eq!(jt.joint_names.len(), 7);
     assert_eq!(jt.points.len(), r.trajectory.len());
@@ -643,16 +644,108 @@ async fn joint_space_demonstrations_train_and_reproduce_with_the_whole_arm() {
         "{}",
         jt.max_tool_tilt
     );
-    for (p, w) in jt.points.iter().zip(&r.trajectory) {
-        let tool = chain.fk(&p.positions).unwrap().translation.vector;
-        let d = ((tool.x - table[0] - w.position[0]).powi(2)
-            + (tool.y - table[1] - w.position[1]).powi(2)
-            + (tool.z - table[2]).powi(2))
-        .sqrt();
+    assert!(jt.bent_for_link.is_empty(), "{}", jt.bent_for_link);
+    let on_path = |jt: &pb::JointTrajectory, r: &pb::ReproduceResponse| {
+        for (p, w) in jt.points.iter().zip(&r.trajectory) {
+            let tool = chain.fk(&p.positions).unwrap().translation.vector;
+            let d = ((tool.x - table[0] - w.position[0]).powi(2)
+                + (tool.y - table[1] - w.position[1]).powi(2)
+                + (tool.z - table[2]).powi(2))
+            .sqrt();
+            assert!(
+                d < 2e-3,
+                "FK of the joints is {d} m from the waypoint at {} s",
+                w.t
+            );
+        }
+    };
+    on_path(&jt, &r);
+
+    // A 10 cm cup beside the path: the tool passes it with room to spare,
+    // the hand above the tool would not; the answer bends the tool path.
+    let cup = pb::Obstacle {
+        id: "cup".into(),
+        height: Some(0.1),
+        shape: Some(pb::obstacle::Shape::Sphere(pb::Sphere {
+            center: vec![-0.0205, 0.0606],
+            radius: 0.015,
+        })),
+    };
+    let straight = c
+        .reproduce(pb::ReproduceRequest {
+            name: "skills/taught".into(),
+            obstacles: vec![pb::Obstacle {
+                height: None,
+                ..cup.clone()
+            }],
+            ..Default::default()
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let sv = straight.verification.unwrap();
+    assert!(sv.success, "{}", sv.reason);
+    let r = c
+        .reproduce(pb::ReproduceRequest {
+            name: "skills/taught".into(),
+            obstacles: vec![cup],
+            whole_arm: true,
+            ..Default::default()
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let v = r.verification.clone().unwrap();
+    assert!(v.success, "{}", v.reason);
+    let jt = r.joint_trajectory.clone().expect("joint trajectory");
+    assert_eq!(jt.bent_for_obstacle, "cup");
+    assert!(!jt.bent_for_link.is_empty());
+    let arm = v.arm_min_clearance.expect("whole-arm clearance");
+    assert!(arm >= 0.001 - 1e-9, "{arm} at {}", v.worst_link);
+    let tool_cup = |v: &pb::Verification| {
+        v.clearances
+            .iter()
+            .find(|c| c.obstacle_id == "cup" && c.link.is_empty())
+            .map(|c| c.clearance)
+            .unwrap()
+    };
+    assert!(
+        tool_cup(&v) > tool_cup(&sv),
+        "the tool path did not move away from the cup: {} against {}",
+        tool_cup(&v),
+        tool_cup(&sv)
+    );
+    assert!(jt.max_tool_tilt <= 1f64.to_radians());
+    on_path(&jt, &r);
+
+    // On the far side of the path the forearm reaches over the cup; whatever
+    // the answer, it is not a false claim.
+    let r = c
+        .reproduce(pb::ReproduceRequest {
+            name: "skills/taught".into(),
+            obstacles: vec![pb::Obstacle {
+                id: "cup".into(),
+                height: Some(0.1),
+                shape: Some(pb::obstacle::Shape::Sphere(pb::Sphere {
+                    center: vec![0.0205, 0.0114],
+                    radius: 0.015,
+                })),
+            }],
+            whole_arm: true,
+            ..Default::default()
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let v = r.verification.unwrap();
+    let arm = v.arm_min_clearance.expect("whole-arm clearance");
+    if v.success {
+        assert!(arm >= 0.001 - 1e-9, "{arm} at {}", v.worst_link);
+    } else {
         assert!(
-            d < 2e-3,
-            "FK of the joints is {d} m from the waypoint at {} s",
-            w.t
+            v.reason.contains("link") && v.reason.contains("cup"),
+            "{}",
+            v.reason
         );
     }
 }

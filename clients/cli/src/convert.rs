@@ -154,6 +154,8 @@ pub fn add_whole_arm_json(doc: &mut Value, r: &pb::ReproduceResponse) {
             "t": p.t, "positions": p.positions, "velocities": p.velocities,
         })).collect::<Vec<_>>(),
         "max_tool_tilt": num(jt.max_tool_tilt),
+        "bent_for_link": jt.bent_for_link,
+        "bent_for_obstacle": jt.bent_for_obstacle,
     });
 }
 

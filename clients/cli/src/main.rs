@@ -832,6 +832,13 @@ fn print_arm_summary(r: &pb::ReproduceResponse) {
         },
         jt.max_tool_tilt.to_degrees(),
     );
+    if !jt.bent_for_link.is_empty() {
+        out!(
+            "  tool path bent away from {}: the arm's null space alone could not keep {} clear",
+            jt.bent_for_obstacle,
+            jt.bent_for_link
+        );
+    }
     for c in v.clearances.iter().filter(|c| !c.link.is_empty()) {
         out!(
             "  link {:<14} to {:<12} {:.3} mm",

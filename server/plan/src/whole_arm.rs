@@ -15,6 +15,10 @@
 //!   or ball of `tool_radius`); every other link with collision geometry is
 //!   checked here.
 //!
+//! [`reproduce_whole_arm`] plans the task path and the joints together: where
+//! the null space cannot keep a link clear, it bends the tool path away from
+//! the obstacle (see its module).
+//!
 //! A plan whose links come closer than the margin to an obstacle, leave the
 //! joint or velocity limits, or tilt the tool by more than
 //! [`MAX_TOOL_TILT`] is a failure, and [`apply_to_verification`] turns the
@@ -30,6 +34,9 @@ use lfd_kinematics::{
 use serde::{Deserialize, Serialize};
 
 use crate::{Obstacle, Shape, Verification, Waypoint};
+
+mod bend;
+pub use bend::{MAX_BENDS, WholeArmError, reproduce_whole_arm};
 
 /// Height a 2-D obstacle without `height` is extruded to, metres above the
 /// table plane.
@@ -124,6 +131,14 @@ pub struct ArmPlan {
     pub success: bool,
     /// Why not, when not.
     pub reason: Option<String>,
+    /// The link whose clearance made the tool path bend away from an
+    /// obstacle ([`reproduce_whole_arm`]); empty when the tool path is the
+    /// task-space plan.
+    #[serde(default)]
+    pub bent_for_link: String,
+    /// The obstacle it bent away from (empty when not bent).
+    #[serde(default)]
+    pub bent_for_obstacle: String,
 }
 
 /// What can be wrong with a whole-arm request.
@@ -418,6 +433,8 @@ impl WholeArm {
             max_velocity_ratio: vratio,
             success: reasons.is_empty(),
             reason: (!reasons.is_empty()).then(|| reasons.join("; ")),
+            bent_for_link: String::new(),
+            bent_for_obstacle: String::new(),
         })
     }
 }

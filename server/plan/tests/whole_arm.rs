@@ -453,3 +453,102 @@ fn point_of_the_independent_fk_matches_the_reference_vector() {
     );
     let _ = Point3::<f64>::origin();
 }
+
+/// A skill taught as three sweeps along x on the table, 3 s each.
+fn sweep_skill() -> lfd_learn::TrainedModel {
+    let demos: Vec<lfd_learn::Demonstration> = (0..3)
+        .map(|d| {
+            let rows: Vec<Vec<f64>> = (0..150)
+                .map(|k| {
+                    let s = k as f64 / 149.0;
+                    let wiggle = 1e-3 * (d as f64 - 1.0) * (std::f64::consts::PI * s).sin();
+                    vec![3.0 * s, -0.15 + 0.25 * s, wiggle]
+                })
+                .collect();
+            lfd_learn::Demonstration::from_rows(format!("d{d}"), &rows).unwrap()
+        })
+        .collect();
+    let config = lfd_learn::TrainConfig {
+        components: lfd_learn::ComponentChoice::Fixed(4),
+        ..lfd_learn::TrainConfig::default()
+    };
+    lfd_learn::train(&demos, &config, &mut |_| {}).unwrap()
+}
+
+#[test]
+fn a_cup_the_hand_would_hit_bends_the_tool_path() {
+    use lfd_plan::ReproduceParams;
+    use lfd_plan::whole_arm::reproduce_whole_arm;
+    let model = sweep_skill();
+    // A cup 10 cm tall whose side is 11 mm from the tool's edge: the tool
+    // path needs no avoidance, the hand above the tool passes through it.
+    let sc = Scene {
+        table: [0.65, 0.0, 0.05],
+        yaw: 0.0,
+        path: vec![],
+        bx: ([-0.02, 0.03], [0.015, 0.015], 0.1),
+    };
+    let params = ReproduceParams {
+        obstacles: vec![sc.obstacle()],
+        tool_radius: 0.004,
+        margin: 0.005,
+        steps: 200,
+        ..ReproduceParams::default()
+    };
+    let arm = sc.arm();
+    let heights = [Some(sc.bx.2)];
+    let straight = lfd_plan::reproduce(&model, &params).unwrap();
+    assert!(
+        straight.verification.success,
+        "{:?}",
+        straight.verification.reason
+    );
+    let unbent = arm
+        .plan(
+            &straight.trajectory,
+            &params.obstacles,
+            &heights,
+            params.margin,
+            ArmMode::Avoid,
+        )
+        .unwrap();
+    assert!(
+        !unbent.success && unbent.min_clearance < 0.0,
+        "the null space alone should not keep the hand clear: {:?}",
+        unbent.reason
+    );
+    let (r, p) = reproduce_whole_arm(&model, &params, &arm, &heights).unwrap();
+    assert!(r.verification.success, "{:?}", r.verification.reason);
+    assert!(p.success, "{:?}", p.reason);
+    assert_eq!(p.bent_for_obstacle, "tall-box");
+    assert_eq!(p.bent_for_link, unbent.worst_link);
+    // the tool path still keeps the margin from the real cup, and it moved
+    let c = r
+        .verification
+        .clearances
+        .iter()
+        .find(|c| c.obstacle_id == "tall-box")
+        .unwrap();
+    assert!(c.clearance >= params.margin, "{}", c.clearance);
+    assert!(r.verification.min_clearance >= params.margin);
+    eprintln!(
+        "unbent: {} at {:.1} mm from {}; bent for {}: tool {:.1} mm from the cup (was {:.1}), closest link {} at {:.1} mm, RMS deviation {:.1} mm, largest turn {:.1} deg, duration {:.2}x, joint speed {:.2} of the limit",
+        unbent.worst_link,
+        unbent.min_clearance * 1e3,
+        unbent.worst_obstacle,
+        p.bent_for_link,
+        c.clearance * 1e3,
+        straight.verification.clearances[0].clearance * 1e3,
+        p.worst_link,
+        p.min_clearance * 1e3,
+        r.verification.rms_deviation * 1e3,
+        r.verification.max_turn.to_degrees(),
+        r.verification.duration_ratio,
+        p.max_velocity_ratio
+    );
+    let sc = Scene {
+        path: r.trajectory.clone(),
+        ..sc
+    };
+    check_independently("cup beside the sweep", &sc, &p, params.margin);
+}

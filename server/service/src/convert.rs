@@ -600,6 +600,8 @@ pub fn reproduction_to_pb(o: &ReproduceOutcome) -> pb::ReproduceResponse {
                 })
                 .collect(),
             max_tool_tilt: a.max_tool_tilt,
+            bent_for_link: a.bent_for_link.clone(),
+            bent_for_obstacle: a.bent_for_obstacle.clone(),
         }),
     }
 }

@@ -6,7 +6,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 use std::time::Instant;
 
 use lfd_learn::TrainedModel;
-use lfd_plan::whole_arm::{ArmError, ArmMode, WholeArm, apply_to_verification};
+use lfd_plan::whole_arm::{ArmError, WholeArm, WholeArmError, reproduce_whole_arm};
 use lfd_store::{RobotBinding, SkillHead};
 
 use super::cancel::panic_message;
@@ -94,7 +94,8 @@ impl Engine {
                 "obstacle height is for whole-arm requests (set whole_arm)".into(),
             ));
         }
-        // Whole-arm planning (lfd_plan::whole_arm) after the task-space plan.
+        // Whole-arm planning (lfd_plan::whole_arm): the joints along the task
+        // path, bending the path where a link cannot be kept clear otherwise.
         let arm = if req.whole_arm {
             match cached.whole_arm(model.dim) {
                 None => {
@@ -123,22 +124,17 @@ impl Engine {
             .plan_blocking("planning", move || {
                 let _entered = planning.enter();
                 let started = Instant::now();
-                let mut r = lfd_plan::reproduce(&model, &params)?;
-                let plan = match &arm {
+                let (r, plan) = match &arm {
                     Some((a, heights)) => {
-                        let p = a
-                            .plan(
-                                &r.trajectory,
-                                &params.obstacles,
-                                heights,
-                                params.margin,
-                                ArmMode::Avoid,
-                            )
-                            .map_err(arm_error)?;
-                        apply_to_verification(&mut r.verification, &p);
-                        Some(p)
+                        let (r, p) = reproduce_whole_arm(&model, &params, a, heights).map_err(
+                            |e| match e {
+                                WholeArmError::Plan(e) => EngineError::from(e),
+                                WholeArmError::Arm(e) => arm_error(e),
+                            },
+                        )?;
+                        (r, Some(p))
                     }
-                    None => None,
+                    None => (lfd_plan::reproduce(&model, &params)?, None),
                 };
                 Ok::<_, EngineError>((r, plan, started.elapsed().as_secs_f64()))
             })
