@@ -76,18 +76,18 @@ fn tool_clearance(r: &Reproduction, id: &str) -> Option<f64> {
 }
 
 /// Re-verifies the tool path of `r` (planned around grown obstacles)
-/// against the real `obstacles`.
+/// against the real `obstacles` and the request's goal.
 fn verify_against(
     r: &mut Reproduction,
     params: &ReproduceParams,
-    dim: usize,
+    model: &TrainedModel,
     obstacles: &[Obstacle],
 ) -> Result<(), PlanError> {
     let path: Vec<Vec<f64>> = r.trajectory.iter().map(|w| w.position.clone()).collect();
     let reference: Vec<Vec<f64>> = r.reference.iter().map(|w| w.position.clone()).collect();
-    let goal = path.last().cloned().unwrap_or_default();
+    let goal = params.goal.clone().unwrap_or_else(|| model.goal.clone());
     let v = verify_path(
-        dim,
+        model.dim,
         &path,
         &reference,
         &goal,
@@ -164,7 +164,7 @@ pub fn reproduce_whole_arm(
         let Ok(mut r2) = reproduce(model, &bent) else {
             break;
         };
-        verify_against(&mut r2, params, model.dim, &params.obstacles)?;
+        verify_against(&mut r2, params, model, &params.obstacles)?;
         if !r2.verification.success {
             break;
         }
@@ -183,4 +183,53 @@ pub fn reproduce_whole_arm(
     }
     apply_to_verification(&mut r.verification, &p);
     Ok((r, p))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::grown;
+    use crate::Shape;
+
+    #[test]
+    fn every_side_grows_and_a_hull_is_left_alone() {
+        let g = 0.01;
+        let s = grown(
+            &Shape::Sphere {
+                center: vec![0.0, 0.0],
+                radius: 0.02,
+            },
+            g,
+        )
+        .unwrap();
+        assert_eq!(
+            s,
+            Shape::Sphere {
+                center: vec![0.0, 0.0],
+                radius: 0.03
+            }
+        );
+        let b = Shape::Box {
+            center: vec![0.1, 0.0],
+            half_extents: vec![0.02, 0.05],
+            yaw: 0.3,
+            orientation: None,
+        };
+        let Some(Shape::Box {
+            half_extents, yaw, ..
+        }) = grown(&b, g)
+        else {
+            panic!("a box stays a box");
+        };
+        assert_eq!((half_extents, yaw), (vec![0.03, 0.060000000000000005], 0.3));
+        let c = Shape::Capsule {
+            a: vec![0.0, 0.0],
+            b: vec![0.1, 0.0],
+            radius: 0.01,
+        };
+        assert!(matches!(grown(&c, g), Some(Shape::Capsule { radius, .. }) if radius == 0.02));
+        let h = Shape::ConvexHull {
+            points: vec![vec![0.0, 0.0], vec![0.1, 0.0], vec![0.0, 0.1]],
+        };
+        assert_eq!(grown(&h, g), None);
+    }
 }
