@@ -517,7 +517,9 @@ fn a_cup_the_hand_would_hit_bends_the_tool_path() {
         "the null space alone should not keep the hand clear: {:?}",
         unbent.reason
     );
+    let t0 = std::time::Instant::now();
     let (r, p) = reproduce_whole_arm(&model, &params, &arm, &heights).unwrap();
+    let took = t0.elapsed().as_secs_f64();
     assert!(r.verification.success, "{:?}", r.verification.reason);
     assert!(p.success, "{:?}", p.reason);
     assert_eq!(p.bent_for_obstacle, "tall-box");
@@ -532,7 +534,7 @@ fn a_cup_the_hand_would_hit_bends_the_tool_path() {
     assert!(c.clearance >= params.margin, "{}", c.clearance);
     assert!(r.verification.min_clearance >= params.margin);
     eprintln!(
-        "unbent: {} at {:.1} mm from {}; bent for {}: tool {:.1} mm from the cup (was {:.1}), closest link {} at {:.1} mm, RMS deviation {:.1} mm, largest turn {:.1} deg, duration {:.2}x, joint speed {:.2} of the limit",
+        "unbent: {} at {:.1} mm from {}; bent for {}: tool {:.1} mm from the cup (was {:.1}), closest link {} at {:.1} mm, RMS deviation {:.1} mm, largest turn {:.1} deg, duration {:.2}x, joint speed {:.2} of the limit; {:.1} ms",
         unbent.worst_link,
         unbent.min_clearance * 1e3,
         unbent.worst_obstacle,
@@ -544,7 +546,8 @@ fn a_cup_the_hand_would_hit_bends_the_tool_path() {
         r.verification.rms_deviation * 1e3,
         r.verification.max_turn.to_degrees(),
         r.verification.duration_ratio,
-        p.max_velocity_ratio
+        p.max_velocity_ratio,
+        took * 1e3
     );
     let sc = Scene {
         path: r.trajectory.clone(),
