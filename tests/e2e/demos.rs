@@ -486,6 +486,35 @@ async fn cli_demo_list_rm_and_train_flags() {
     assert!(stderr(&o).contains("FAILED_PRECONDITION"), "{}", stderr(&o));
 }
 
+/// A disc of 15 mm radius on the table, `height` tall (whole-arm requests).
+fn disc(id: &str, height: Option<f64>, center: [f64; 2]) -> pb::Obstacle {
+    pb::Obstacle {
+        id: id.into(),
+        height,
+        shape: Some(pb::obstacle::Shape::Sphere(pb::Sphere {
+            center: center.to_vec(),
+            radius: 0.015,
+        })),
+    }
+}
+
+/// `Reproduce` of the skill `taught` around one obstacle.
+async fn reproduce_taught(
+    c: &mut Client,
+    obstacle: pb::Obstacle,
+    whole_arm: bool,
+) -> pb::ReproduceResponse {
+    c.reproduce(pb::ReproduceRequest {
+        name: "skills/taught".into(),
+        obstacles: vec![obstacle],
+        whole_arm,
+        ..Default::default()
+    })
+    .await
+    .unwrap()
+    .into_inner()
+}
+
 /// Joint-space demonstrations (`right_j0..6`, as a hand-guided Sawyer records
 /// them) through the whole path: upload onto a skill bound to the Sawyer and
 /// a table, FK into the table frame, training, and a whole-arm reproduction
@@ -605,23 +634,7 @@ async fn joint_space_demonstrations_train_and_reproduce_with_the_whole_arm() {
         .into_inner();
     while stream.message().await.unwrap().is_some() {}
 
-    let r = c
-        .reproduce(pb::ReproduceRequest {
-            name: "skills/taught".into(),
-            obstacles: vec![pb::Obstacle {
-                id: "coaster".into(),
-                height: Some(0.005),
-                shape: Some(pb::obstacle::Shape::Sphere(pb::Sphere {
-                    center: vec![0.0, 0.02],
-                    radius: 0.015,
-                })),
-            }],
-            whole_arm: true,
-            ..Default::default()
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let r = reproduce_taught(&mut c, disc("coaster", Some(0.005), [0.0, 0.02]), true).await;
     let v = r.verification.clone().unwrap();
     assert!(v.success, "{}", v.reason);
     assert!(v.min_clearance >= 0.001 - 1e-9, "{}", v.min_clearance);
@@ -663,38 +676,11 @@ async fn joint_space_demonstrations_train_and_reproduce_with_the_whole_arm() {
 
     // A 10 cm cup beside the path: the tool passes it with room to spare,
     // the hand above the tool would not; the answer bends the tool path.
-    let cup = pb::Obstacle {
-        id: "cup".into(),
-        height: Some(0.1),
-        shape: Some(pb::obstacle::Shape::Sphere(pb::Sphere {
-            center: vec![-0.0205, 0.0606],
-            radius: 0.015,
-        })),
-    };
-    let straight = c
-        .reproduce(pb::ReproduceRequest {
-            name: "skills/taught".into(),
-            obstacles: vec![pb::Obstacle {
-                height: None,
-                ..cup.clone()
-            }],
-            ..Default::default()
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let beside = [-0.0205, 0.0606];
+    let straight = reproduce_taught(&mut c, disc("cup", None, beside), false).await;
     let sv = straight.verification.unwrap();
     assert!(sv.success, "{}", sv.reason);
-    let r = c
-        .reproduce(pb::ReproduceRequest {
-            name: "skills/taught".into(),
-            obstacles: vec![cup],
-            whole_arm: true,
-            ..Default::default()
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let r = reproduce_taught(&mut c, disc("cup", Some(0.1), beside), true).await;
     let v = r.verification.clone().unwrap();
     assert!(v.success, "{}", v.reason);
     let jt = r.joint_trajectory.clone().expect("joint trajectory");
@@ -720,23 +706,7 @@ async fn joint_space_demonstrations_train_and_reproduce_with_the_whole_arm() {
 
     // On the far side of the path the forearm reaches over the cup; whatever
     // the answer, it is not a false claim.
-    let r = c
-        .reproduce(pb::ReproduceRequest {
-            name: "skills/taught".into(),
-            obstacles: vec![pb::Obstacle {
-                id: "cup".into(),
-                height: Some(0.1),
-                shape: Some(pb::obstacle::Shape::Sphere(pb::Sphere {
-                    center: vec![0.0205, 0.0114],
-                    radius: 0.015,
-                })),
-            }],
-            whole_arm: true,
-            ..Default::default()
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let r = reproduce_taught(&mut c, disc("cup", Some(0.1), [0.0205, 0.0114]), true).await;
     let v = r.verification.unwrap();
     let arm = v.arm_min_clearance.expect("whole-arm clearance");
     if v.success {
