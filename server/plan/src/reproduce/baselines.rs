@@ -104,7 +104,7 @@ pub(crate) fn paper_eq27(p: &Prepared, gmm0: &Gmm) -> (Vec<V3>, Vec<usize>, f64)
             adjusted.push(i);
         }
     }
-    let (r2, _, _) = reference_path(&gmm, &p.phases, &p.start, &p.goal, tuning);
+    let (r2, _) = reference_path(&gmm, &p.phases, &p.start, &p.goal, tuning);
     let (t, ge) = apf_follow(ctx, &r2, &p.start, &p.goal);
     (t, adjusted, ge)
 }

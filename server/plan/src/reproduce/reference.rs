@@ -50,19 +50,10 @@ pub(crate) fn phase_responsibilities(gmm: &Gmm, phases: &[f64]) -> Vec<Vec<f64>>
         .collect()
 }
 
-/// How far into the phase each end offset is absorbed: the blend windows
-/// w₀ and w₁ of [`reference_path`].
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) struct EndBlend {
-    /// Fraction of the phase over which the start offset fades out.
-    pub(crate) start: f64,
-    /// Fraction of the phase over which the goal offset fades in.
-    pub(crate) goal: f64,
-}
-
-/// Largest vertex turn and total turning (radians) of the chords x̂_{j+1} − x̂_j + d (w_{j+1} − w_j)
-/// for j in `range`: the turns of the GMR mean with the offset `d` blended in
-/// by the weights `w` (or of the mean alone when `d` is zero).
+/// Largest vertex turn and total turning (radians) of the chords
+/// x̂_{j+1} − x̂_j + d (w_{j+1} − w_j) for j in `range`: the turns of the GMR
+/// mean with the offset `d` blended in by the weights `w` (or of the mean
+/// alone when `d` is zero).
 fn window_turn(raw: &[V3], w: &[f64], d: &V3, range: std::ops::Range<usize>) -> (f64, f64) {
     let chord = |j: usize| raw[j + 1] - raw[j] + d * (w[j + 1] - w[j]);
     let (mut worst, mut total) = (0.0f64, 0.0);
@@ -85,8 +76,9 @@ fn window_turn(raw: &[V3], w: &[f64], d: &V3, range: std::ops::Range<usize>) -> 
 
 /// The shortest blend window in [`Tuning::end_blend`, `Tuning::max_end_blend`]
 /// (widened by half each time) whose reference turns at most
-/// `Tuning::blend_turn_slack` more than the GMR mean in the same window; if
-/// none does, the one that turns least. A far goal absorbed over a short
+/// `Tuning::blend_turn_slack` more at any vertex, and at most
+/// `Tuning::blend_total_turn_slack` more in all, than the GMR mean in the same
+/// window; if none does, the one that exceeds them least. A far goal absorbed over a short
 /// window would hook the reference (and every answer that follows it) near
 /// the goal; a longer window spreads the offset where the mean moves enough
 /// to carry it.
@@ -143,27 +135,25 @@ pub(crate) fn reference_path(
     start: &V3,
     goal: &V3,
     tuning: &Tuning,
-) -> (Vec<V3>, Vec<V3>, EndBlend) {
+) -> (Vec<V3>, Vec<V3>) {
     let cond = gmm.regress_phase(phases);
     let raw: Vec<V3> = cond.iter().map(|c| v3(c.mean.as_slice())).collect();
     let n = raw.len();
     let ds = start - raw[0];
     let dg = goal - raw[n - 1];
-    let blend = EndBlend {
-        start: end_window(&raw, phases, &ds, false, tuning),
-        goal: end_window(&raw, phases, &dg, true, tuning),
-    };
+    // the fractions of the phase over which each offset is absorbed
+    let eb_start = end_window(&raw, phases, &ds, false, tuning);
+    let eb_goal = end_window(&raw, phases, &dg, true, tuning);
     let mut r: Vec<V3> = phases
         .iter()
         .zip(&raw)
         .map(|(&s, x)| {
-            x + ds * (1.0 - smooth(s / blend.start))
-                + dg * smooth((s - (1.0 - blend.goal)) / blend.goal)
+            x + ds * (1.0 - smooth(s / eb_start)) + dg * smooth((s - (1.0 - eb_goal)) / eb_goal)
         })
         .collect();
     r[0] = *start;
     r[n - 1] = *goal;
-    (r, raw, blend)
+    (r, raw)
 }
 
 #[cfg(test)]

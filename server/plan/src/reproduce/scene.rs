@@ -88,7 +88,7 @@ pub(crate) fn prepare<'a>(
     let phases: Vec<f64> = (0..n).map(|j| j as f64 / (n - 1) as f64).collect();
     let start = v3(params.start.as_deref().unwrap_or(&model.start));
     let goal = v3(params.goal.as_deref().unwrap_or(&model.goal));
-    let (reference, _, _) = reference_path(&model.gmm, &phases, &start, &goal, tuning);
+    let (reference, _) = reference_path(&model.gmm, &phases, &start, &goal, tuning);
     let h = phase_responsibilities(&model.gmm, &phases);
     let ellipses = component_ellipses(model.gmm.components(), params.confidence);
     Ok(Prepared {
