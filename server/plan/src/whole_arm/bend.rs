@@ -168,7 +168,10 @@ pub fn reproduce_whole_arm(
         if !r2.verification.success {
             break;
         }
-        let mut p2 = plan(&r2)?;
+        // a bent path the arm cannot follow leaves the answer as it was
+        let Ok(mut p2) = plan(&r2) else {
+            break;
+        };
         if p.bent_for_link.is_empty() {
             p2.bent_for_link = p.worst_link.clone();
             p2.bent_for_obstacle = p.worst_obstacle.clone();
