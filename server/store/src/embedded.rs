@@ -636,6 +636,7 @@ impl SkillStore for EmbeddedStore {
         self.blocking(move |db| {
             let tx = db.begin_read().map_err(internal)?;
             let meta = tx.open_table(META).map_err(internal)?;
+            let (file_bytes, disk_bytes) = file_sizes(&path);
             Ok(StoreStats {
                 skills: tx
                     .open_table(HEADS)
@@ -657,8 +658,8 @@ impl SkillStore for EmbeddedStore {
                     .map_err(internal)?
                     .map(|g| g.value())
                     .unwrap_or(0),
-                disk_bytes: file_sizes(&path).1,
-                file_bytes: file_sizes(&path).0,
+                disk_bytes,
+                file_bytes,
             })
         })
         .await
