@@ -5,8 +5,9 @@
 //! sample-component-iteration, the BIC sweep K = 1..10 and GMR at 1000
 //! phases (with covariance) on the K = 6 model.
 //!
-//! Run: `cargo run --release -p lfd-learn --example em_profile [repeats] [--json | --fit-only]`;
-//! under callgrind with `repeats = 1` for instruction counts.
+//! Run: `cargo run --release -p lfd-learn --example em_profile [repeats] [--json | --fit-only | --sweep-only]`;
+//! under callgrind with `repeats = 1` for instruction counts (`--sweep-only`
+//! runs the BIC sweep once).
 use lfd_learn::{GmmParams, select};
 use std::time::Instant;
 
@@ -36,6 +37,7 @@ fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let json = args.iter().any(|a| a == "--json");
     let fit_only = args.iter().any(|a| a == "--fit-only");
+    let sweep_only = args.iter().any(|a| a == "--sweep-only");
     let repeats: usize = args
         .iter()
         .find(|a| !a.starts_with("--"))
@@ -48,6 +50,21 @@ fn main() {
     let rows: Vec<Vec<f64>> = (0..3).flat_map(|j| demo(j, samples)).collect();
     let k = 6;
     let params = GmmParams::new(k);
+    if sweep_only {
+        let t0 = Instant::now();
+        let table = sweep(&rows);
+        let best = select::choose(&table, lfd_learn::Criterion::Bic).expect("a candidate");
+        let iters: Vec<usize> = table.iter().map(|s| s.iterations).collect();
+        let lls: Vec<String> = table
+            .iter()
+            .map(|s| format!("{:?}", s.log_likelihood / rows.len() as f64))
+            .collect();
+        println!(
+            "sweep: BIC chooses K={best}, iterations {iters:?}, mean LL {lls:?}, {:.3} ms",
+            t0.elapsed().as_secs_f64() * 1e3
+        );
+        return;
+    }
     let mut fit_times = Vec::new();
     let mut iter_times = Vec::new();
     let mut last = None;
@@ -74,8 +91,9 @@ fn main() {
     let ns = it * 1e9 / (rep.samples * k) as f64;
     if fit_only {
         println!(
-            "fit: {} iterations, mean LL {:.4}, median {:.3} ms",
+            "fit: {} iterations, mean LL {:.4} ({:?}), median {:.3} ms",
             rep.iterations,
+            rep.mean_log_likelihood,
             rep.mean_log_likelihood,
             fit * 1e3
         );
@@ -87,21 +105,7 @@ fn main() {
     let mut best = 0;
     for _ in 0..repeats.div_ceil(2) {
         let t0 = Instant::now();
-        let mut table = Vec::new();
-        for kk in 1..=10 {
-            let (_, r) = GmmParams::new(kk)
-                .fit(&rows, &mut |_, _| {})
-                .expect("sweep fit");
-            table.push(select::score(
-                kk,
-                3,
-                r.log_likelihood,
-                r.samples,
-                r.samples as f64,
-                r.iterations,
-                r.converged,
-            ));
-        }
+        let table = sweep(&rows);
         sweep_times.push(t0.elapsed().as_secs_f64());
         best = select::choose(&table, lfd_learn::Criterion::Bic).expect("a candidate");
     }
@@ -150,4 +154,24 @@ fn main() {
             gmr_struct * 1e6
         );
     }
+}
+
+/// The BIC sweep K = 1..10 over `rows`: one fit per K, scored.
+fn sweep(rows: &[Vec<f64>]) -> Vec<lfd_learn::CriterionScore> {
+    (1..=10)
+        .map(|kk| {
+            let (_, r) = GmmParams::new(kk)
+                .fit(rows, &mut |_, _| {})
+                .expect("sweep fit");
+            select::score(
+                kk,
+                3,
+                r.log_likelihood,
+                r.samples,
+                r.samples as f64,
+                r.iterations,
+                r.converged,
+            )
+        })
+        .collect()
 }

@@ -416,10 +416,12 @@ impl GmmParams {
                     problem: format!("row {i} column {j} is not finite ({})", r[j]),
                 });
             }
-            flat.extend_from_slice(r);
+            for &v in r {
+                flat.push(v);
+            }
         }
-        let distinct = count_distinct(data);
-        if self.n_components > distinct {
+        if !has_distinct_rows(data, self.n_components) {
+            let distinct = count_distinct(data);
             return Err(LearnError::InvalidParameter {
                 name: "components",
                 problem: format!(
@@ -448,8 +450,16 @@ impl GmmParams {
         for r in 0..self.n_init {
             let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
             rng.set_stream(r as u64);
-            let init = kmeans_init(&x, n, d, k, &mut rng);
-            let state = m_step_hard(&x, n, d, k, &init, self.reg_covar);
+            // Compiled once more for AVX2 and chosen at run time, as the EM
+            // pass (same operations; Rust contracts nothing into an FMA).
+            let state = pulp::Arch::new().dispatch(Start {
+                x: &x,
+                n,
+                d,
+                k,
+                reg: self.reg_covar,
+                rng: &mut rng,
+            });
             let fitted = self.em(&x, n, d, state, on_iter)?;
             let better = match &best {
                 None => true,
@@ -643,6 +653,27 @@ impl Engine for General {
     }
 }
 
+/// Whether `data` has at least `k` distinct rows (the values compared with
+/// `==`, so -0.0 == 0.0, as in [`count_distinct`] for finite rows): a scan
+/// that keeps the distinct rows met so far and stops at the `k`-th, so it
+/// costs O(k^2) row comparisons when the first rows differ and at most
+/// O(n k) otherwise, instead of sorting all rows.
+fn has_distinct_rows(data: &[Vec<f64>], k: usize) -> bool {
+    let mut seen: Vec<&[f64]> = Vec::with_capacity(k.min(data.len()));
+    if k == 0 {
+        return true;
+    }
+    for r in data {
+        if !seen.iter().any(|s| *s == &r[..]) {
+            seen.push(r);
+            if seen.len() >= k {
+                return true;
+            }
+        }
+    }
+    false
+}
+
 /// Number of distinct rows (bitwise, with -0.0 == 0.0).
 fn count_distinct(data: &[Vec<f64>]) -> usize {
     let d = data.first().map_or(0, Vec::len);
@@ -810,6 +841,26 @@ fn m_step(
     empty.len()
 }
 
+/// The start ([`kmeans_init`], then [`m_step_hard`]) as an operation that
+/// pulp compiles per instruction set.
+struct Start<'a> {
+    x: &'a [f64],
+    n: usize,
+    d: usize,
+    k: usize,
+    reg: f64,
+    rng: &'a mut ChaCha8Rng,
+}
+
+impl pulp::WithSimd for Start<'_> {
+    type Output = EmState;
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> EmState {
+        let labels = kmeans_init(self.x, self.n, self.d, self.k, self.rng);
+        m_step_hard(self.x, self.n, self.d, self.k, &labels, self.reg)
+    }
+}
+
 /// Greedy k-means++ seeding (Arthur & Vassilvitskii 2007, with the greedy
 /// candidate choice of scikit-learn's `kmeans_plusplus`): the first centre is
 /// a uniformly drawn sample; each further one is the best, by the resulting
@@ -827,40 +878,64 @@ fn m_step(
 /// The data are held as columns and every distance pass runs over all samples
 /// for one centre (`|x_i - c|^2` summed coordinate by coordinate, in order),
 /// so the loops vectorise.
+#[inline(always)]
 fn kmeans_init(x: &[f64], n: usize, d: usize, k: usize, rng: &mut ChaCha8Rng) -> Vec<usize> {
-    let cols: Vec<f64> = (0..d)
-        .flat_map(|j| (0..n).map(move |i| x[i * d + j]))
-        .collect();
+    let mut cols = Vec::with_capacity(d * n);
+    for j in 0..d {
+        cols.extend(x.chunks_exact(d).map(|r| r[j]));
+    }
     // dist[i] = |x_i - c|^2.
-    let dist_to = |c: &[f64], dist: &mut [f64]| {
+    #[inline(always)]
+    fn dist_to(cols: &[f64], n: usize, c: &[f64], dist: &mut [f64]) {
         for (o, &v) in dist.iter_mut().zip(&cols[..n]) {
             let t = v - c[0];
             *o = t * t;
         }
-        for j in 1..d {
+        for j in 1..c.len() {
             for (o, &v) in dist.iter_mut().zip(&cols[j * n..(j + 1) * n]) {
                 let t = v - c[j];
                 *o += t * t;
             }
         }
-    };
+    }
+    // The potential `sum_i min(dist_i, closest_i)` of a candidate, in four
+    // interleaved partial sums (distances are finite and >= 0, so the
+    // comparison is `min`).
+    #[inline(always)]
+    fn potential(dist: &[f64], closest: &[f64]) -> f64 {
+        let n = dist.len();
+        let mut acc = [0.0; 4];
+        let (dc, dr) = dist.split_at(n - n % 4);
+        let (cc, cr) = closest.split_at(n - n % 4);
+        for (a, b) in dc.chunks_exact(4).zip(cc.chunks_exact(4)) {
+            for l in 0..4 {
+                acc[l] += if a[l] < b[l] { a[l] } else { b[l] };
+            }
+        }
+        let mut p = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+        for (&a, &b) in dr.iter().zip(cr) {
+            p += if a < b { a } else { b };
+        }
+        p
+    }
     let trials = 2 + (k as f64).ln().floor() as usize;
-    let mut centres = Vec::with_capacity(k * d);
     let first = rng.random_range(0..n);
-    centres.extend_from_slice(&x[first * d..(first + 1) * d]);
     let mut closest = vec![0.0; n];
-    dist_to(&centres[0..d], &mut closest);
+    dist_to(&cols, n, &x[first * d..(first + 1) * d], &mut closest);
+    // Each sample's nearest centre so far (ties to the lowest index), kept
+    // up to date as centres are added.
+    let mut labels = vec![0usize; n];
     let mut dist = vec![0.0; n];
     let mut best_dist = vec![0.0; n];
     let mut cumulative = vec![0.0; n];
-    for _c in 1..k {
+    for c in 1..k {
         let mut acc = 0.0;
-        for (c, &v) in cumulative.iter_mut().zip(&closest) {
+        for (cu, &v) in cumulative.iter_mut().zip(&closest) {
             acc += v;
-            *c = acc;
+            *cu = acc;
         }
         let total = acc;
-        let mut best: Option<(f64, usize)> = None;
+        let mut best: Option<f64> = None;
         for _t in 0..trials {
             let pick = if total > 0.0 {
                 let target = rng.random::<f64>() * total;
@@ -876,28 +951,17 @@ fn kmeans_init(x: &[f64], n: usize, d: usize, k: usize, rng: &mut ChaCha8Rng) ->
             } else {
                 rng.random_range(0..n)
             };
-            dist_to(&x[pick * d..(pick + 1) * d], &mut dist);
-            let potential: f64 = dist.iter().zip(&closest).map(|(&a, &b)| a.min(b)).sum();
-            if best.is_none_or(|(p, _)| potential < p) {
-                best = Some((potential, pick));
-                for ((o, &a), &b) in best_dist.iter_mut().zip(&dist).zip(&closest) {
-                    *o = a.min(b);
-                }
+            dist_to(&cols, n, &x[pick * d..(pick + 1) * d], &mut dist);
+            let pot = potential(&dist, &closest);
+            if best.is_none_or(|p| pot < p) {
+                best = Some(pot);
+                std::mem::swap(&mut dist, &mut best_dist);
             }
         }
-        // `trials >= 2`, so at least one candidate was scored.
-        #[allow(clippy::expect_used)]
-        let (_, pick) = best.expect("at least two candidates");
-        centres.extend_from_slice(&x[pick * d..(pick + 1) * d]);
-        closest.copy_from_slice(&best_dist);
-    }
-    let mut labels = vec![0usize; n];
-    let mut bd = vec![f64::INFINITY; n];
-    for c in 0..k {
-        dist_to(&centres[c * d..(c + 1) * d], &mut dist);
-        for ((b, l), &v) in bd.iter_mut().zip(labels.iter_mut()).zip(&dist) {
-            if v < *b {
-                *b = v;
+        // `best_dist` holds the distances to the chosen candidate.
+        for ((cl, l), &v) in closest.iter_mut().zip(labels.iter_mut()).zip(&best_dist) {
+            if v < *cl {
+                *cl = v;
                 *l = c;
             }
         }
@@ -919,6 +983,38 @@ fn finish_covariance(c: &mut [f64], d: usize, mass: f64, reg: f64) {
     }
 }
 
+/// The label sums of [`m_step_hard`] for dimension `D`: each cluster's mean
+/// (sum in row order, divided by the count) and the lower triangle of its
+/// scatter about that mean, with fixed-size rows.
+#[inline(always)]
+fn sums_hard<const D: usize>(x: &[f64], labels: &[usize], counts: &[usize], st: &mut EmState) {
+    let means: &mut [[f64; D]] = &mut vec![[0.0; D]; counts.len()];
+    for (row, &l) in x.chunks_exact(D).zip(labels) {
+        for j in 0..D {
+            means[l][j] += row[j];
+        }
+    }
+    for (mu, &c) in means.iter_mut().zip(counts) {
+        mu.iter_mut().for_each(|v| *v /= c as f64);
+    }
+    let mut scatter = vec![[[0.0; D]; D]; counts.len()];
+    for (row, &l) in x.chunks_exact(D).zip(labels) {
+        let diff: [f64; D] = std::array::from_fn(|j| row[j] - means[l][j]);
+        let c = &mut scatter[l];
+        for a in 0..D {
+            for b in 0..=a {
+                c[a][b] += diff[a] * diff[b];
+            }
+        }
+    }
+    for (m, (mu, c)) in means.iter().zip(&scatter).enumerate() {
+        st.means[m * D..(m + 1) * D].copy_from_slice(mu);
+        for a in 0..D {
+            st.covs[m * D * D + a * D..m * D * D + (a + 1) * D].copy_from_slice(&c[a]);
+        }
+    }
+}
+
 /// Initial parameters from hard labels (the M-step with one-hot responsibilities).
 /// An empty cluster gets the worst-covered sample, handled by `m_step`.
 ///
@@ -926,6 +1022,7 @@ fn finish_covariance(c: &mut [f64], d: usize, mass: f64, reg: f64) {
 /// scatter about the means), with the same arithmetic as [`m_step`] on
 /// one-hot responsibilities; only when a label is unused does it go through
 /// [`m_step`] itself, for its empty-component rule.
+#[inline(always)]
 fn m_step_hard(x: &[f64], n: usize, d: usize, k: usize, labels: &[usize], reg: f64) -> EmState {
     let mut counts = vec![0usize; k];
     labels.iter().for_each(|&l| counts[l] += 1);
@@ -935,25 +1032,35 @@ fn m_step_hard(x: &[f64], n: usize, d: usize, k: usize, labels: &[usize], reg: f
             means: vec![0.0; k * d],
             covs: vec![0.0; k * d * d],
         };
-        for (i, &l) in labels.iter().enumerate() {
-            for j in 0..d {
-                st.means[l * d + j] += x[i * d + j];
-            }
-        }
-        for m in 0..k {
-            st.means[m * d..(m + 1) * d]
-                .iter_mut()
-                .for_each(|v| *v /= counts[m] as f64);
-        }
-        let mut diff = vec![0.0; d];
-        for (i, &l) in labels.iter().enumerate() {
-            for j in 0..d {
-                diff[j] = x[i * d + j] - st.means[l * d + j];
-            }
-            let c = &mut st.covs[l * d * d..(l + 1) * d * d];
-            for a in 0..d {
-                for b in 0..=a {
-                    c[a * d + b] += diff[a] * diff[b];
+        match d {
+            1 => sums_hard::<1>(x, labels, &counts, &mut st),
+            2 => sums_hard::<2>(x, labels, &counts, &mut st),
+            3 => sums_hard::<3>(x, labels, &counts, &mut st),
+            4 => sums_hard::<4>(x, labels, &counts, &mut st),
+            _ => {
+                for (row, &l) in x.chunks_exact(d).zip(labels) {
+                    for (mu, &v) in st.means[l * d..(l + 1) * d].iter_mut().zip(row) {
+                        *mu += v;
+                    }
+                }
+                for m in 0..k {
+                    st.means[m * d..(m + 1) * d]
+                        .iter_mut()
+                        .for_each(|v| *v /= counts[m] as f64);
+                }
+                let mut diff = vec![0.0; d];
+                for (row, &l) in x.chunks_exact(d).zip(labels) {
+                    for ((o, &v), &mu) in
+                        diff.iter_mut().zip(row).zip(&st.means[l * d..(l + 1) * d])
+                    {
+                        *o = v - mu;
+                    }
+                    let c = &mut st.covs[l * d * d..(l + 1) * d * d];
+                    for a in 0..d {
+                        for b in 0..=a {
+                            c[a * d + b] += diff[a] * diff[b];
+                        }
+                    }
                 }
             }
         }
@@ -1187,6 +1294,25 @@ mod tests {
                 .fit_from(&g, &vec![vec![0.0, 0.0, 0.0]; 5], &mut |_, _| {})
                 .is_err()
         );
+    }
+
+    #[test]
+    fn distinct_row_check_agrees_with_the_count() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for _ in 0..50 {
+            let n = rng.random_range(1..40);
+            let data: Vec<Vec<f64>> = (0..n)
+                .map(|_| {
+                    let a = rng.random_range(0..4) as f64 - 1.5;
+                    let b = [0.0, -0.0, 1.0][rng.random_range(0..3)];
+                    vec![a, b]
+                })
+                .collect();
+            let distinct = count_distinct(&data);
+            for k in 0..=n + 1 {
+                assert_eq!(has_distinct_rows(&data, k), k <= distinct, "{data:?} {k}");
+            }
+        }
     }
 
     #[test]

@@ -293,7 +293,20 @@ impl GmrPlan {
     /// component is a constant and its conditional mean is linear in the
     /// input, `mu_k(t) = mu_O,k + a_k (t - mu_I,k)`; per query this leaves K
     /// log-weights, K exponentials and the blend.
+    ///
+    /// Compiled once more for AVX2 and chosen at run time (as the EM pass):
+    /// the same operations in the same order, four queries wide.
     fn predict_1d<const Q: usize>(&self, t: &[f64], means: &mut [f64], covs: &mut [f64]) {
+        pulp::Arch::new().dispatch(Predict1d::<Q> {
+            plan: self,
+            t,
+            means,
+            covs,
+        });
+    }
+
+    #[inline(always)]
+    fn predict_1d_body<const Q: usize>(&self, t: &[f64], means: &mut [f64], covs: &mut [f64]) {
         const B: usize = 64;
         let k = self.k;
         let mut h = vec![0.0; k * B];
@@ -301,6 +314,7 @@ impl GmrPlan {
         let mut sum = [0.0; B];
         let mut mb = [[0.0; B]; Q];
         let mut cb = [[[0.0; B]; Q]; Q];
+        let mut d = [[0.0; B]; Q];
         let mut j0 = 0;
         while j0 < t.len() {
             let len = B.min(t.len() - j0);
@@ -360,15 +374,22 @@ impl GmrPlan {
                 let hm = &h[m * B..m * B + len];
                 let mu = self.mu_i[m];
                 let sig = &self.cov[m * Q * Q..(m + 1) * Q * Q];
-                for b in 0..len {
-                    let w = hm[b];
-                    let dx = tb[b] - mu;
-                    let d: [f64; Q] = std::array::from_fn(|r| {
-                        self.mu_o[m * Q + r] + self.a[m * Q + r] * dx - mb[r][b]
-                    });
-                    for r in 0..Q {
-                        for c in 0..=r {
-                            cb[r][c][b] += w * (sig[r * Q + c] + d[r] * d[c]);
+                // the component's offsets from the blended mean, one
+                // contiguous row per output (so the sums below vectorise)
+                for r in 0..Q {
+                    let (c0, a) = (self.mu_o[m * Q + r], self.a[m * Q + r]);
+                    for ((d, &x), &mv) in d[r][..len].iter_mut().zip(tb).zip(&mb[r][..len]) {
+                        *d = c0 + a * (x - mu) - mv;
+                    }
+                }
+                for r in 0..Q {
+                    for c in 0..=r {
+                        let s = sig[r * Q + c];
+                        let (dr, dc) = (&d[r][..len], &d[c][..len]);
+                        for (((v, &w), &p), &q) in
+                            cb[r][c][..len].iter_mut().zip(hm).zip(dr).zip(dc)
+                        {
+                            *v += w * (s + p * q);
                         }
                     }
                 }
@@ -478,6 +499,24 @@ impl Gmm {
         let plan = GmrPlan::new(self, &[0], &outputs)
             .unwrap_or_else(|e| panic!("Gmm::regress_phase_into: {e}"));
         plan.predict_many_into(phases, means, covs);
+    }
+}
+
+/// [`GmrPlan::predict_1d`] as an operation that pulp compiles per
+/// instruction set.
+struct Predict1d<'a, const Q: usize> {
+    plan: &'a GmrPlan,
+    t: &'a [f64],
+    means: &'a mut [f64],
+    covs: &'a mut [f64],
+}
+
+impl<const Q: usize> pulp::WithSimd for Predict1d<'_, Q> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        self.plan
+            .predict_1d_body::<Q>(self.t, self.means, self.covs)
     }
 }
 

@@ -103,6 +103,20 @@ pub(crate) fn log_sum_exp(v: &[f64]) -> f64 {
 /// for `NaN`.
 #[inline(always)]
 pub(crate) fn exp_nonpos(x: f64) -> f64 {
+    exp_nonpos_with::<false>(x)
+}
+
+/// `a * b + c`, fused (one rounding, [`f64::mul_add`]) when `FMA`.
+#[inline(always)]
+pub(crate) fn madd<const FMA: bool>(a: f64, b: f64, c: f64) -> f64 {
+    if FMA { a.mul_add(b, c) } else { a * b + c }
+}
+
+/// [`exp_nonpos`] with its products and sums fused (`FMA`) or not; the
+/// unfused form is [`exp_nonpos`] itself. Fused, it is for code compiled
+/// with FMA instructions (elsewhere `f64::mul_add` is a libm call).
+#[inline(always)]
+pub(crate) fn exp_nonpos_with<const FMA: bool>(x: f64) -> f64 {
     const C1: f64 = 6.931_457_519_531_25e-1;
     const C2: f64 = 1.428_606_820_309_417_232_12e-6;
     const P0: f64 = 1.261_771_930_748_105_908_78e-4;
@@ -115,14 +129,15 @@ pub(crate) fn exp_nonpos(x: f64) -> f64 {
     // 1.5 * 2^52: adding it rounds to an integer held in the low mantissa bits.
     const MAGIC: f64 = 6_755_399_441_055_744.0;
     let xc = if x < -708.0 { -708.0 } else { x };
-    let t = xc * std::f64::consts::LOG2_E + MAGIC;
+    let t = madd::<FMA>(xc, std::f64::consts::LOG2_E, MAGIC);
     let nf = t - MAGIC;
     let ni = (t.to_bits() as i64).wrapping_sub(MAGIC.to_bits() as i64);
-    let r = (xc - nf * C1) - nf * C2;
+    // `xc - nf C1 - nf C2`, written as additions of `(-nf) C`.
+    let r = madd::<FMA>(-nf, C2, madd::<FMA>(-nf, C1, xc));
     let rr = r * r;
-    let px = r * ((P0 * rr + P1) * rr + P2);
-    let qx = ((Q0 * rr + Q1) * rr + Q2) * rr + Q3;
-    let e = 1.0 + 2.0 * (px / (qx - px));
+    let px = r * madd::<FMA>(madd::<FMA>(P0, rr, P1), rr, P2);
+    let qx = madd::<FMA>(madd::<FMA>(madd::<FMA>(Q0, rr, Q1), rr, Q2), rr, Q3);
+    let e = madd::<FMA>(2.0, px / (qx - px), 1.0);
     let scale = f64::from_bits((ni.wrapping_add(1023) as u64) << 52);
     if x < -708.0 { 0.0 } else { e * scale }
 }
@@ -149,6 +164,22 @@ mod tests {
         assert_eq!(exp_nonpos(-800.0), 0.0);
         assert_eq!(exp_nonpos(f64::NEG_INFINITY), 0.0);
         assert!(exp_nonpos(f64::NAN).is_nan());
+    }
+
+    #[test]
+    fn fused_fast_exp_is_accurate() {
+        // `f64::mul_add` rounds once, as the FMA instructions of the AVX2 pass do.
+        let mut worst = 0.0f64;
+        let mut x = 0.0;
+        while x > -708.0 {
+            let (a, b) = (exp_nonpos_with::<true>(x), x.exp());
+            worst = worst.max(((a - b) / b).abs());
+            x -= 0.000_737_1;
+        }
+        assert!(worst < 4e-16, "max relative error {worst:e}");
+        assert_eq!(exp_nonpos_with::<true>(0.0), 1.0);
+        assert_eq!(exp_nonpos_with::<true>(-800.0), 0.0);
+        assert!(exp_nonpos_with::<true>(f64::NAN).is_nan());
     }
 
     #[test]
