@@ -2,7 +2,9 @@
 //! scenario's skill is trained once and reproduced with every method.
 
 use crate::{Scenario, ScenarioError};
-use lfd_plan::{Collider, Method, Reproduction, Tuning, reproduce_with};
+use lfd_plan::{
+    Collider, Method, Reproduction, Smoothness, Tuning, path_smoothness, reproduce_with,
+};
 use serde::{Deserialize, Serialize};
 
 /// Methods compared, in table order.
@@ -41,6 +43,18 @@ pub struct EvalRow {
     pub reason: Option<String>,
     /// Reproduction wall time, seconds.
     pub reproduce_s: f64,
+    /// Largest turn between 0.5 mm chords beyond the reference's own, degrees.
+    pub turn_excess_deg: f64,
+    /// A turn over 90° that the reference does not have.
+    pub reversal: bool,
+    /// Peak acceleration of the answer at its own time stamps, m/s².
+    pub peak_acceleration: f64,
+    /// That over the reference's peak acceleration at its time stamps.
+    pub peak_acceleration_ratio: f64,
+    /// Peak jerk of the answer, m/s³.
+    pub peak_jerk: f64,
+    /// Duration of the answer over the demonstrated duration.
+    pub duration_ratio: f64,
 }
 
 /// Per-method summary.
@@ -62,6 +76,16 @@ pub struct MethodSummary {
     pub max_deviation_median: f64,
     /// Far points within 1 mm over all scenarios (pooled share).
     pub far_unchanged: f64,
+    /// Successful answers with a reversal the reference does not have.
+    pub reversals: usize,
+    /// 95th percentile of the turn excess over the successful answers, degrees.
+    pub turn_excess_p95_deg: f64,
+    /// Median peak-acceleration ratio over the successful answers.
+    pub peak_acceleration_ratio_median: f64,
+    /// Median peak jerk over the successful answers, m/s³.
+    pub peak_jerk_median: f64,
+    /// Median duration ratio over the successful answers.
+    pub duration_ratio_median: f64,
 }
 
 /// Result of [`evaluate`].
@@ -86,6 +110,23 @@ fn median(mut v: Vec<f64>) -> f64 {
     } else {
         0.5 * (v[n / 2 - 1] + v[n / 2])
     }
+}
+
+/// Nearest-rank percentile `q` ∈ [0, 1] (NaN when empty).
+fn percentile(mut v: Vec<f64>, q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let k = ((q * v.len() as f64).ceil() as usize).clamp(1, v.len());
+    v[k - 1]
+}
+
+/// Smoothness of a timed waypoint list, the way an outside check measures it.
+fn smoothness(w: &[lfd_plan::Waypoint]) -> Smoothness {
+    let t: Vec<f64> = w.iter().map(|w| w.t).collect();
+    let x: Vec<Vec<f64>> = w.iter().map(|w| w.position.clone()).collect();
+    path_smoothness(&t, &x)
 }
 
 fn far_counts(s: &Scenario, r: &Reproduction) -> (usize, usize) {
@@ -161,6 +202,8 @@ pub fn evaluate_with(scenarios: &[Scenario], tuning: &Tuning) -> EvalTable {
                     far_tot[mi].0 += far;
                     far_tot[mi].1 += kept;
                     let v = &r.verification;
+                    let (sa, sr) = (smoothness(&r.trajectory), smoothness(&r.reference));
+                    let right = std::f64::consts::FRAC_PI_2;
                     rows.push(EvalRow {
                         scenario: s.name.clone(),
                         method: *m,
@@ -175,6 +218,13 @@ pub fn evaluate_with(scenarios: &[Scenario], tuning: &Tuning) -> EvalTable {
                         },
                         reason: v.reason.clone(),
                         reproduce_s: t,
+                        turn_excess_deg: (sa.max_turn - sr.max_turn).max(0.0).to_degrees(),
+                        reversal: sa.max_turn > right && sr.max_turn <= right,
+                        peak_acceleration: sa.peak_acceleration,
+                        peak_acceleration_ratio: sa.peak_acceleration
+                            / sr.peak_acceleration.max(1e-12),
+                        peak_jerk: sa.peak_jerk,
+                        duration_ratio: v.duration_ratio,
                     });
                 }
                 Err(e) => errors.push(e.to_string()),
@@ -186,6 +236,8 @@ pub fn evaluate_with(scenarios: &[Scenario], tuning: &Tuning) -> EvalTable {
         .enumerate()
         .map(|(mi, m)| {
             let rs: Vec<&EvalRow> = rows.iter().filter(|r| r.method == *m).collect();
+            let ok: Vec<&&EvalRow> = rs.iter().filter(|r| r.success).collect();
+            let of = |f: fn(&EvalRow) -> f64| ok.iter().map(|r| f(r)).collect::<Vec<f64>>();
             let clear: Vec<f64> = rs
                 .iter()
                 .map(|r| r.min_clearance)
@@ -204,6 +256,11 @@ pub fn evaluate_with(scenarios: &[Scenario], tuning: &Tuning) -> EvalTable {
                 } else {
                     f64::NAN
                 },
+                reversals: ok.iter().filter(|r| r.reversal).count(),
+                turn_excess_p95_deg: percentile(of(|r| r.turn_excess_deg), 0.95),
+                peak_acceleration_ratio_median: median(of(|r| r.peak_acceleration_ratio)),
+                peak_jerk_median: median(of(|r| r.peak_jerk)),
+                duration_ratio_median: median(of(|r| r.duration_ratio)),
             }
         })
         .collect();
@@ -236,11 +293,18 @@ impl EvalTable {
     /// Markdown: the summary table, then one line per scenario × method.
     pub fn to_markdown(&self) -> String {
         let mut s = String::new();
-        s.push_str("| method | success | min clearance, min (mm) | min clearance, median (mm) | RMS deviation, median (mm) | max deviation, median (mm) | far (> 3 cm) points within 1 mm |\n");
-        s.push_str("|---|---|---|---|---|---|---|\n");
+        s.push_str("| method | success | min clearance, min (mm) | min clearance, median (mm) | RMS deviation, median (mm) | max deviation, median (mm) | far (> 3 cm) points within 1 mm | reversals | turn excess p95 (°) | peak-accel ratio, median | peak jerk, median (m/s³) | duration ratio, median |\n");
+        s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+        let fig = |x: f64, digits: usize| {
+            if x.is_finite() {
+                format!("{x:.digits$}")
+            } else {
+                "—".into()
+            }
+        };
         for m in &self.summaries {
             s.push_str(&format!(
-                "| {} | {}/{} | {} | {} | {} | {} | {} |\n",
+                "| {} | {}/{} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
                 name(m.method),
                 m.successes,
                 m.scenarios,
@@ -252,13 +316,19 @@ impl EvalTable {
                     format!("{:.1} %", m.far_unchanged * 100.0)
                 } else {
                     "—".into()
-                }
+                },
+                m.reversals,
+                fig(m.turn_excess_p95_deg, 1),
+                fig(m.peak_acceleration_ratio_median, 2),
+                fig(m.peak_jerk_median, 2),
+                fig(m.duration_ratio_median, 2),
             ));
         }
-        s.push_str("\n| scenario | method | success | min clearance (mm) | RMS dev (mm) | max dev (mm) | far kept | time (ms) | reason |\n|---|---|---|---|---|---|---|---|---|\n");
+        s.push_str("\nSmoothness columns are over the successful answers: the largest turn between 0.5 mm chords beyond the reference's own, and peaks at each path's own time stamps (the reference timed the same way).\n");
+        s.push_str("\n| scenario | method | success | min clearance (mm) | RMS dev (mm) | max dev (mm) | far kept | turn excess (°) | peak accel (m/s²) | accel ratio | peak jerk (m/s³) | duration ratio | time (ms) | reason |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
         for r in &self.rows {
             s.push_str(&format!(
-                "| {} | {} | {} | {} | {} | {} | {} | {:.2} | {} |\n",
+                "| {} | {} | {} | {} | {} | {} | {} | {:.1} | {:.3} | {:.2} | {:.2} | {:.2} | {:.2} | {} |\n",
                 r.scenario,
                 name(r.method),
                 if r.success { "yes" } else { "no" },
@@ -268,6 +338,11 @@ impl EvalTable {
                 r.far_unchanged
                     .map(|f| format!("{:.0} %", f * 100.0))
                     .unwrap_or_else(|| "—".into()),
+                r.turn_excess_deg,
+                r.peak_acceleration,
+                r.peak_acceleration_ratio,
+                r.peak_jerk,
+                r.duration_ratio,
                 r.reproduce_s * 1000.0,
                 r.reason.as_deref().unwrap_or("").replace('|', "/")
             ));
@@ -276,5 +351,20 @@ impl EvalTable {
             s.push_str(&format!("\nerror: {e}\n"));
         }
         s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{median, percentile};
+
+    #[test]
+    fn nearest_rank_percentile() {
+        let v: Vec<f64> = (1..=20).map(f64::from).collect();
+        assert_eq!(percentile(v.clone(), 0.95), 19.0);
+        assert_eq!(percentile(v.clone(), 1.0), 20.0);
+        assert_eq!(percentile(v, 0.0), 1.0);
+        assert!(percentile(vec![], 0.5).is_nan());
+        assert_eq!(median(vec![3.0, 1.0, 2.0, 4.0]), 2.5);
     }
 }

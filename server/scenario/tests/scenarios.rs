@@ -30,6 +30,58 @@ fn scenarios_succeed_with_the_margin_kept() {
 }
 
 #[test]
+fn a_detour_the_long_smoothing_cannot_fit_is_found_shorter() {
+    // a far goal past three boxes: at the default smoothing length the
+    // answer cuts a box; the ladder's next, shorter length clears them all
+    let s = load("regressions/far-goal-boxes.json");
+    let model = s.train().unwrap_or_else(|e| panic!("{e}"));
+    let p = s.reproduce_params(Method::Adaptive);
+    let once = lfd_plan::Tuning {
+        smoothing_retries: 0,
+        ..lfd_plan::Tuning::default()
+    };
+    let single = lfd_plan::reproduce_with(&model, &p, &once).unwrap();
+    assert!(
+        !single.verification.success,
+        "the first length fits already"
+    );
+    let r = lfd_plan::reproduce(&model, &p).unwrap();
+    let v = &r.verification;
+    assert!(v.success, "{:?}", v.reason);
+    assert!(v.min_clearance >= s.margin, "{}", v.min_clearance);
+}
+
+#[test]
+fn the_eval_table_reports_smoothness_per_method() {
+    let t = lfd_scenario::eval::evaluate(&[load("paper-sweep.json")]);
+    assert!(t.errors.is_empty(), "{:?}", t.errors);
+    let row = |m: Method| t.rows.iter().find(|r| r.method == m).unwrap();
+    // plain GMR is the reference itself: no excess, the reference's peaks
+    let plain = row(Method::None);
+    assert_eq!(plain.turn_excess_deg, 0.0);
+    assert!((plain.peak_acceleration_ratio - 1.0).abs() < 1e-12);
+    assert!(!plain.reversal);
+    let ours = row(Method::Adaptive);
+    assert!(ours.success, "{:?}", ours.reason);
+    assert!(ours.peak_acceleration > 0.0 && ours.peak_jerk > 0.0);
+    assert!(
+        ours.peak_acceleration_ratio >= 1.0,
+        "{}",
+        ours.peak_acceleration_ratio
+    );
+    assert!(ours.duration_ratio >= 1.0 && ours.duration_ratio < 2.0);
+    let s = &t.summaries[0];
+    assert_eq!(s.method, Method::Adaptive);
+    assert_eq!(s.turn_excess_p95_deg, ours.turn_excess_deg);
+    assert_eq!(
+        s.peak_acceleration_ratio_median,
+        ours.peak_acceleration_ratio
+    );
+    let md = t.to_markdown();
+    assert!(md.contains("turn excess p95 (°)") && md.contains("peak-accel ratio, median"));
+}
+
+#[test]
 fn malformed_files_are_rejected_naming_file_key_and_problem() {
     let base = r#"{"name": "x", "dimension": 2, "demonstrations": [{"samples": [[0,0,0],[1,1,1],[2,2,2],[3,3,3]]}],
         "train": {"components": 2}, "tool_radius": 0.004, "margin": 0.001, "steps": 50, "obstacles": OBS}"#;

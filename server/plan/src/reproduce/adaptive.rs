@@ -22,7 +22,7 @@
 use super::reference::blend_weights;
 use super::scene::{Ctx, Prepared, SceneObstacle};
 use super::smooth::{smooth_path, smoothing_weights};
-use super::verify::verify;
+use super::verify::{extent, verify};
 use crate::geometry::V3;
 
 /// The result of the adaptive method.
@@ -37,24 +37,61 @@ pub(crate) struct AdaptiveOutcome {
 
 /// Runs the method with each obstacle on its own side; if the result fails
 /// verification, again with close obstacles passed on one side (narrow
-/// passages), keeping the better of the two (success first, then clearance).
+/// passages), keeping the better of the two (success first, then the least
+/// deviation beyond the skill's extent, then clearance).
+/// Each runs the smoothing at [`Tuning::smoothing_length`] first and, while
+/// the answer fails verification, at the shorter lengths of
+/// [`smoothing_ladder`]: a long smoothing length gives the gentlest detour,
+/// a shorter one fits a narrow gap the long one cannot.
+///
+/// [`Tuning::smoothing_length`]: super::Tuning::smoothing_length
 pub(crate) fn adaptive_best(p: &Prepared) -> AdaptiveOutcome {
     let (ctx, reference, start, goal) = (&p.ctx, &p.reference, &p.start, &p.goal);
-    let first = adaptive(p, false);
-    if ctx.scene.len() < 2 {
+    // success first, then the least deviation beyond the skill's extent,
+    // then clearance: a failed answer shows the obstacle that blocks the
+    // skill, not a detour around the whole scene
+    let size = extent(reference).max(1e-12);
+    let check = |o: &AdaptiveOutcome| {
+        let v = verify(ctx, &o.path, reference, start, goal, 0.0, vec![]);
+        let beyond = (v.max_deviation / size - 1.0).max(0.0);
+        (v.success, -beyond, v.min_clearance)
+    };
+    let ladder = smoothing_ladder(ctx.tuning);
+    let run = |grouping: bool| {
+        let adjusted = adjust(p, grouping);
+        let first = smooth_adjusted(p, &adjusted, ladder[0]);
+        if adjusted.untouched {
+            return (first, (true, 0.0, f64::INFINITY));
+        }
+        let mut best = (check(&first), first);
+        for &length in &ladder[1..] {
+            if best.0.0 {
+                break;
+            }
+            let out = smooth_adjusted(p, &adjusted, length);
+            let v = check(&out);
+            if v > best.0 {
+                best = (v, out);
+            }
+        }
+        (best.1, best.0)
+    };
+    let (first, v1) = run(false);
+    if ctx.scene.len() < 2 || v1.0 {
         return first;
     }
-    let v1 = verify(ctx, &first.path, reference, start, goal, 0.0, vec![]);
-    if v1.success {
-        return first;
-    }
-    let second = adaptive(p, true);
-    let v2 = verify(ctx, &second.path, reference, start, goal, 0.0, vec![]);
-    if (v2.success, v2.min_clearance) > (v1.success, v1.min_clearance) {
-        second
-    } else {
-        first
-    }
+    let (second, v2) = run(true);
+    if v2 > v1 { second } else { first }
+}
+
+/// Smoothing lengths tried in turn: ℓ, then ℓ (1 − k/4) for k = 1 ..=
+/// [`Tuning::smoothing_retries`](super::Tuning::smoothing_retries) (never
+/// below a quarter of ℓ).
+pub(crate) fn smoothing_ladder(tu: &super::Tuning) -> Vec<f64> {
+    let ell = tu.smoothing_length;
+    (0..=tu.smoothing_retries.min(3))
+        .map(|k| ell * (1.0 - 0.25 * k as f64))
+        .collect()
 }
 
 /// Groups of obstacles passed on one side: with `grouping`, obstacles whose
@@ -94,8 +131,34 @@ fn lift(o: &SceneObstacle, x: &V3, n: &V3, rho: f64, clear: bool) -> f64 {
     }
 }
 
-/// The adaptive method with or without grouping (see the module docs).
-fn adaptive(p: &Prepared, grouping: bool) -> AdaptiveOutcome {
+/// The component adjustment's result: the backbone (reference moved by the
+/// adjusted components), each obstacle's pass side, the moved components.
+struct Adjusted {
+    backbone: Vec<V3>,
+    sides: Vec<V3>,
+    moved: Vec<usize>,
+    dmu: Vec<V3>,
+    /// No obstacle (or too few waypoints): the answer is the reference.
+    untouched: bool,
+}
+
+/// The smoothing stage on an adjustment, at smoothing length `length`.
+fn smooth_adjusted(p: &Prepared, adj: &Adjusted, length: f64) -> AdaptiveOutcome {
+    let path = if adj.untouched {
+        p.reference.clone()
+    } else {
+        let lambda = smoothing_weights(&p.reference, length);
+        smooth_path(&p.ctx, &p.reference, &adj.backbone, &adj.sides, &lambda)
+    };
+    AdaptiveOutcome {
+        path,
+        moved: adj.moved.clone(),
+        dmu: adj.dmu.clone(),
+    }
+}
+
+/// The component adjustment with or without grouping (see the module docs).
+fn adjust(p: &Prepared, grouping: bool) -> Adjusted {
     let ctx = &p.ctx;
     let reference = &p.reference[..];
     let (h, ell, comps) = (&p.h, &p.ellipses, p.components);
@@ -105,10 +168,12 @@ fn adaptive(p: &Prepared, grouping: bool) -> AdaptiveOutcome {
     let tu = ctx.tuning;
     let rho = ctx.r + ctx.planned();
     if no == 0 || n < 3 {
-        return AdaptiveOutcome {
-            path: reference.to_vec(),
+        return Adjusted {
+            backbone: reference.to_vec(),
+            sides: vec![],
             moved: vec![],
             dmu: vec![V3::zeros(); k],
+            untouched: true,
         };
     }
     // which reference points violate which obstacle
@@ -275,12 +340,12 @@ fn adaptive(p: &Prepared, grouping: bool) -> AdaptiveOutcome {
             backbone[j] += side * (field[j] * raise - w0 * d0 - w1 * d1);
         }
     }
-    let lambda = smoothing_weights(reference, tu.smoothing_length);
-    let x = smooth_path(ctx, reference, &backbone, &sides, &lambda);
-    AdaptiveOutcome {
-        path: x,
+    Adjusted {
+        backbone,
+        sides,
         moved: (0..k).filter(|&i| moved[i]).collect(),
         dmu,
+        untouched: false,
     }
 }
 

@@ -80,22 +80,34 @@ impl BandCholesky {
     }
 
     /// Solves H X = B in place for the three columns of B held as the
-    /// rows' vectors (one substitution for all three axes).
+    /// rows' vectors (one substitution for all three axes). The band is
+    /// [`BAND`] = 2 wide, so each step reads the two rows before it.
     pub(crate) fn solve_v3(&self, b: &mut [V3]) {
         let n = self.l.len();
-        for i in 0..n {
-            let mut s = b[i];
-            for k in 1..=BAND.min(i) {
-                s -= b[i - k] * self.l[i][k];
-            }
-            b[i] = s * self.inv[i];
+        debug_assert_eq!(b.len(), n);
+        if n == 0 {
+            return;
         }
+        let (l, inv) = (&self.l[..n], &self.inv[..n]);
+        let b = &mut b[..n];
+        // forward: L y = b
+        let (mut y2, mut y1) = (V3::zeros(), V3::zeros());
+        for i in 0..n {
+            let r = &l[i];
+            let y = (b[i] - y1 * r[1] - y2 * r[2]) * inv[i];
+            b[i] = y;
+            y2 = y1;
+            y1 = y;
+        }
+        // backward: Lᵀ x = y; row i of Lᵀ holds L(i+1, i) and L(i+2, i)
+        let (mut x2, mut x1) = (V3::zeros(), V3::zeros());
         for i in (0..n).rev() {
-            let mut s = b[i];
-            for k in 1..=BAND.min(n - 1 - i) {
-                s -= b[i + k] * self.l[i + k][k];
-            }
-            b[i] = s * self.inv[i];
+            let c1 = if i + 1 < n { l[i + 1][1] } else { 0.0 };
+            let c2 = if i + 2 < n { l[i + 2][2] } else { 0.0 };
+            let x = (b[i] - x1 * c1 - x2 * c2) * inv[i];
+            b[i] = x;
+            x2 = x1;
+            x1 = x;
         }
     }
 
@@ -109,37 +121,37 @@ impl BandCholesky {
         for (c, &p) in ps.iter().enumerate() {
             out[p * LANES + c] = 1.0;
         }
-        // forward: the right-hand sides are zero before their own index
+        // forward: the right-hand sides are zero before their own index,
+        // so the recurrence starts at the first of them from zeros
         let first = ps.iter().copied().min().unwrap_or(0);
+        let (l, inv) = (&self.l[..n], &self.inv[..n]);
+        let rows = &mut out[..n * LANES];
+        let (mut y2, mut y1) = ([0.0; LANES], [0.0; LANES]);
         for i in first..n {
-            let mut s = [0.0; LANES];
-            s.copy_from_slice(&out[i * LANES..(i + 1) * LANES]);
-            for k in 1..=BAND.min(i) {
-                let lk = self.l[i][k];
-                let prev = &out[(i - k) * LANES..(i - k + 1) * LANES];
-                for c in 0..LANES {
-                    s[c] -= lk * prev[c];
-                }
-            }
-            let inv = self.inv[i];
+            let (c1, c2, d) = (l[i][1], l[i][2], inv[i]);
+            let row = &mut rows[i * LANES..(i + 1) * LANES];
+            let mut y = [0.0; LANES];
             for c in 0..LANES {
-                out[i * LANES + c] = s[c] * inv;
+                y[c] = (row[c] - c1 * y1[c] - c2 * y2[c]) * d;
+                row[c] = y[c];
             }
+            y2 = y1;
+            y1 = y;
         }
+        // backward: row i of Lᵀ holds L(i+1, i) and L(i+2, i)
+        let (mut x2, mut x1) = ([0.0; LANES], [0.0; LANES]);
         for i in (0..n).rev() {
-            let mut s = [0.0; LANES];
-            s.copy_from_slice(&out[i * LANES..(i + 1) * LANES]);
-            for k in 1..=BAND.min(n - 1 - i) {
-                let lk = self.l[i + k][k];
-                let next = &out[(i + k) * LANES..(i + k + 1) * LANES];
-                for c in 0..LANES {
-                    s[c] -= lk * next[c];
-                }
-            }
-            let inv = self.inv[i];
+            let c1 = if i + 1 < n { l[i + 1][1] } else { 0.0 };
+            let c2 = if i + 2 < n { l[i + 2][2] } else { 0.0 };
+            let d = inv[i];
+            let row = &mut rows[i * LANES..(i + 1) * LANES];
+            let mut x = [0.0; LANES];
             for c in 0..LANES {
-                out[i * LANES + c] = s[c] * inv;
+                x[c] = (row[c] - c1 * x1[c] - c2 * x2[c]) * d;
+                row[c] = x[c];
             }
+            x2 = x1;
+            x1 = x;
         }
     }
 }

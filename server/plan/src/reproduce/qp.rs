@@ -14,11 +14,13 @@
 //! solved by Lawson and Hanson's active-set method (Solving Least Squares
 //! Problems, 1974, ch. 23), which is finite and exact; each free set is
 //! factored by a dense Cholesky of the small matrix M_PP (tens of rows).
-//! Rows of M are formed only for constraints that enter the free set; a
-//! warm start from the previous solve's active set is checked for
-//! optimality through the primal instead (e = G Aᵀ y, then β − A e ≤ tol
-//! for every constraint), so a converged iteration of the smoothing stage
-//! costs the free set's factor and one primal recovery, not all of M.
+//! No row of M is ever formed: the entries the factor needs are evaluated
+//! from the columns of G, and the dual gradient β − M y is the primal's
+//! violation β − A e with e = G Aᵀ y (one band solve). A warm start from
+//! the previous solve's active set drops every constraint without a
+//! positive solution at once and is checked for optimality through the
+//! primal, so a converged iteration of the smoothing stage costs the free
+//! set's factor and one primal recovery, not all of M.
 //! This is the dual approach of Goldfarb and Idnani (1983) specialised to a
 //! Hessian whose inverse columns are cheap.
 use super::band::{BandCholesky, LANES};
@@ -50,9 +52,6 @@ pub(crate) struct DualQp {
     slots: Vec<[usize; 2]>,
     /// M_ii (with the ridge).
     diag: Vec<f64>,
-    /// Row of M per constraint (slot into `rows`), usize::MAX = not formed.
-    row: Vec<usize>,
-    rows: Vec<f64>,
     chol: Vec<f64>,
     /// 1 / diagonal of each row of `chol` (multiplies instead of divides).
     cinv: Vec<f64>,
@@ -104,8 +103,6 @@ impl DualQp {
             cols: Vec::new(),
             slots: Vec::new(),
             diag: Vec::new(),
-            row: Vec::new(),
-            rows: Vec::new(),
             chol: Vec::new(),
             cinv: Vec::new(),
             z: Vec::new(),
@@ -160,37 +157,13 @@ impl DualQp {
         ci.a.dot(&ck.a) * g
     }
 
-    /// M_ik from a formed row, else evaluated.
+    /// M_ik (the diagonal with its ridge).
     fn get(&self, cons: &[Constraint], i: usize, k: usize) -> f64 {
-        let m = self.diag.len();
         if i == k {
             self.diag[i]
-        } else if self.row[k] != usize::MAX {
-            self.rows[self.row[k] * m + i]
-        } else if self.row[i] != usize::MAX {
-            self.rows[self.row[i] * m + k]
         } else {
             self.entry(cons, i, k)
         }
-    }
-
-    /// Forms row k of M.
-    fn ensure(&mut self, cons: &[Constraint], k: usize) {
-        if self.row[k] != usize::MAX {
-            return;
-        }
-        let m = cons.len();
-        let base = self.rows.len();
-        self.rows.reserve(m);
-        for i in 0..m {
-            let v = if i == k {
-                self.diag[k]
-            } else {
-                self.entry(cons, i, k)
-            };
-            self.rows.push(v);
-        }
-        self.row[k] = base / m;
     }
 
     /// Solves the QP; writes the displacements (unknown index × 3) to `e`.
@@ -220,9 +193,6 @@ impl DualQp {
             };
             self.slots.push([s0, s1]);
         }
-        self.row.clear();
-        self.row.resize(m, usize::MAX);
-        self.rows.clear();
         self.diag.clear();
         let mut diag_max: f64 = 0.0;
         for i in 0..m {
@@ -334,8 +304,18 @@ impl DualQp {
                 }
                 break;
             }
-            free.remove(worst);
-            valid = worst;
+            // drop every constraint without a positive solution at once (one
+            // refactor instead of one per constraint); the factor's rows
+            // before the first dropped one stay valid
+            let first = self.z.iter().position(|&z| z <= 0.0).unwrap_or(worst);
+            let z = &self.z;
+            let mut u = 0;
+            free.retain(|_| {
+                let keep = z[u] > 0.0;
+                u += 1;
+                keep
+            });
+            valid = first;
             self.truncate_factor(valid);
         }
         // the factor always matches `free` below (empty: no factor)
@@ -358,23 +338,23 @@ impl DualQp {
             if optimal {
                 return (iterations, true);
             }
-            for &k in &free {
-                self.ensure(cons, k);
-            }
         }
         let mut valid = free.len();
         let max_outer = 3 * m + 10;
         for _ in 0..max_outer {
-            // gradient w = β − M y (the constraint violation of the current primal)
+            // gradient w = β − M y = β − A e: the constraint violation of the
+            // current primal e = G Aᵀ y (one band solve instead of rows of M)
+            self.primal(cons, e);
             self.w.clear();
-            self.w.extend(cons.iter().map(|c| c.beta));
-            for &k in &free {
-                let yk = self.y[k];
-                let r = &self.rows[self.row[k] * m..(self.row[k] + 1) * m];
-                for (w, mk) in self.w.iter_mut().zip(r) {
-                    *w -= mk * yk;
+            self.w.extend(cons.iter().map(|c| {
+                let mut ae = 0.0;
+                for (p, cf) in c.terms {
+                    if cf != 0.0 {
+                        ae += cf * c.a.dot(&e[p]);
+                    }
                 }
-            }
+                c.beta - ae
+            }));
             let mut best = None;
             let mut bw = tol;
             for i in 0..m {
@@ -388,7 +368,6 @@ impl DualQp {
                 return (iterations, false);
             }
             debug_assert_eq!(self.cinv.len(), free.len());
-            self.ensure(cons, add);
             free.push(add);
             in_free[add] = true;
             if !self.append_free(&free, cons) {

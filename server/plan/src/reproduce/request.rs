@@ -119,6 +119,9 @@ pub struct Tuning {
     /// the phase: λ = (ℓ (steps − 1))⁴ weighs the displacement's second
     /// differences against its size (more where the reference is slow).
     pub smoothing_length: f64,
+    /// Shorter smoothing lengths tried while the answer fails verification:
+    /// ℓ (1 − k/4) for k = 1 ..= this (at most 3).
+    pub smoothing_retries: usize,
     /// Points within this distance of the planned clearance (at the
     /// current iterate or on the reference) carry a clearance constraint, metres.
     pub constraint_band: f64,
@@ -159,11 +162,12 @@ impl Default for Tuning {
             blend_total_turn_slack: 0.8,
             stiffness: 1e-3,
             max_raise: 3.0,
-            smoothing_length: 0.03,
+            smoothing_length: 0.04,
+            smoothing_retries: 2,
             constraint_band: 0.004,
             progress: 0.25,
             max_iterations: 30,
-            converged: 1e-5,
+            converged: 1e-4,
             apf_d0: 0.006,
             apf_k: 2e-12,
             apf_eta: 0.5,

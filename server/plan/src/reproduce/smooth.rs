@@ -4,8 +4,13 @@
 //! minimise Σ_j |e_j|² + λ Σ_j |Δ²e_j|²
 //! subject to   n · x_j ≥ h_O(n) + tool + margin + ε  (per obstacle, near points)
 //!
-//! with e_0 = e_{n−1} = 0 (start and goal exact) and mirrored ghost points
-//! beyond them (the displacement leaves the ends with zero velocity).
+//! with e_0 = e_{n−1} = 0 (start and goal exact) and no second difference
+//! at the two ends: the ends are simply supported, so the displacement may
+//! leave the start (and reach the goal) at a slope. An obstacle next to an
+//! end then tilts the path's first (last) chord instead of putting a sharp
+//! turn one waypoint after the start, where the robot is already moving;
+//! the start and the goal are where an executor (the Sawyer bridge's time
+//! parameterisation runs rest to rest) sets off and stops.
 //! Δ² is the second difference over the phase grid, so the penalty is the
 //! displacement's acceleration at the demonstrated timing; λ = (ℓ (n − 1))⁴
 //! for a smoothing length ℓ in phase units, independent of `steps`. The
@@ -27,8 +32,9 @@
 //! the convex hull of its ends, so it is then clear as a whole). A chord
 //! that runs backwards along the reference (Δr̂ · Δx < κ |Δr|) gets that
 //! progress constraint, so the answer never reverses where the reference
-//! does not. The iteration stops when nothing moves by more than a
-//! micrometre.
+//! does not. The iteration stops when nothing moves by more than
+//! [`Tuning::converged`](super::Tuning::converged) (0.1 mm); every iterate
+//! it may stop at has passed the exact swept check.
 use super::band::{BAND, BandCholesky};
 use super::qp::{Constraint, DualQp};
 use super::scene::{Ctx, SceneObstacle};
@@ -46,8 +52,8 @@ pub(crate) fn hessian(lambda: &[f64]) -> Option<BandCholesky> {
     for row in h.iter_mut() {
         row[0] = 1.0;
     }
-    // second-difference rows over the full grid; e_0 = e_{n-1} = 0,
-    // ghosts e_{-1} = e_1 and e_n = e_{n-2}
+    // second-difference rows at the interior waypoints; e_0 = e_{n-1} = 0
+    // and no row at the ends (simply supported)
     let mut add_row = |w: f64, terms: &[(isize, f64)]| {
         for &(a, ca) in terms {
             for &(b, cb) in terms {
@@ -58,7 +64,6 @@ pub(crate) fn hessian(lambda: &[f64]) -> Option<BandCholesky> {
         }
     };
     let u = |j: usize| j as isize - 1; // grid index -> unknown index
-    add_row(lambda[0], &[(u(1), 2.0)]);
     for j in 1..n - 1 {
         let mut t: Vec<(isize, f64)> = Vec::with_capacity(3);
         for (k, c) in [(j - 1, 1.0), (j, -2.0), (j + 1, 1.0)] {
@@ -68,7 +73,6 @@ pub(crate) fn hessian(lambda: &[f64]) -> Option<BandCholesky> {
         }
         add_row(lambda[j], &t);
     }
-    add_row(lambda[n - 1], &[(u(n - 2), 2.0)]);
     BandCholesky::new(h)
 }
 
@@ -269,7 +273,7 @@ mod tests {
     fn the_hessian_is_positive_definite_and_smooths() {
         // a unit load in the middle of the beam decays away from it
         let n = 101;
-        let h = hessian(&vec![1e4; n]).unwrap();
+        let h = hessian(&vec![1e3; n]).unwrap();
         let mut b = vec![0.0; n - 2];
         b[49] = 1.0;
         h.solve(&mut b);

@@ -112,7 +112,7 @@ fn adaptive_clears_a_disc_on_the_path_and_keeps_far_part() {
     // far from the obstacle the path stays on the reference: the
     // displacement decays exponentially (beam on an elastic foundation)
     let far = r.trajectory.iter().zip(&r.reference).filter(|(_, b)| {
-        ((b.position[0] - 0.06).powi(2) + (b.position[1] - 0.05).powi(2)).sqrt() > 0.04
+        ((b.position[0] - 0.06).powi(2) + (b.position[1] - 0.05).powi(2)).sqrt() > 0.05
     });
     let mut worst: f64 = 0.0;
     for (a, b) in far {
@@ -280,4 +280,92 @@ proptest! {
         prop_assert!(r.trajectory[steps - 1].t >= m.duration * (1.0 - 1e-12));
         prop_assert!((r.trajectory[steps - 1].t / m.duration - r.verification.duration_ratio).abs() < 1e-9);
     }
+}
+
+/// Largest vertex turn (degrees) of the answer's waypoints.
+fn largest_vertex_turn(r: &Reproduction) -> f64 {
+    r.trajectory
+        .windows(3)
+        .map(|w| {
+            let a: Vec<f64> = (0..2)
+                .map(|k| w[1].position[k] - w[0].position[k])
+                .collect();
+            let b: Vec<f64> = (0..2)
+                .map(|k| w[2].position[k] - w[1].position[k])
+                .collect();
+            let c =
+                (a[0] * b[0] + a[1] * b[1]) / ((a[0].hypot(a[1]) * b[0].hypot(b[1])).max(1e-300));
+            c.clamp(-1.0, 1.0).acos().to_degrees()
+        })
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn an_obstacle_beside_the_start_tilts_the_first_chord() {
+    // the disc takes the line 5-15 mm after the start: the path must leave
+    // the start sideways. The simply supported ends let it leave at a slope;
+    // with the displacement's slope held at 0 there the path went along the
+    // line for one waypoint and then turned by 22°.
+    let m = line_model(6, 2);
+    let p = params(vec![disc("o1", [0.010, 0.006], 0.005)], Method::Adaptive);
+    let r = reproduce(&m, &p).unwrap();
+    assert!(r.verification.success, "{:?}", r.verification.reason);
+    let turn = largest_vertex_turn(&r);
+    assert!(turn < 10.0, "largest vertex turn {turn:.1}°");
+    // the first chord leaves the line's direction (0.77, 0.64)
+    let first = &r.trajectory[1].position;
+    let cos =
+        (first[0] * 0.12 + first[1] * 0.10) / (first[0].hypot(first[1]) * 0.12f64.hypot(0.10));
+    assert!(cos < 0.95, "first chord along the line (cos {cos:.3})");
+}
+
+#[test]
+fn the_smoothing_ladder_shortens_by_quarters() {
+    let tu = Tuning::default();
+    let l = adaptive::smoothing_ladder(&tu);
+    assert_eq!(l.len(), tu.smoothing_retries + 1);
+    assert_eq!(l[0], tu.smoothing_length);
+    for (k, x) in l.iter().enumerate() {
+        assert!((x - tu.smoothing_length * (1.0 - 0.25 * k as f64)).abs() < 1e-15);
+    }
+    let none = Tuning {
+        smoothing_retries: 0,
+        ..Tuning::default()
+    };
+    assert_eq!(
+        adaptive::smoothing_ladder(&none),
+        vec![none.smoothing_length]
+    );
+    let many = Tuning {
+        smoothing_retries: 9,
+        ..Tuning::default()
+    };
+    assert_eq!(
+        adaptive::smoothing_ladder(&many).len(),
+        4,
+        "never below a quarter"
+    );
+}
+
+#[test]
+fn a_detour_larger_than_the_skill_is_no_reproduction() {
+    // a 10 cm straight skill and a clear path that swings 12 cm away from it
+    let reference: Vec<Vec<f64>> = (0..11).map(|j| vec![0.01 * j as f64, 0.0]).collect();
+    let path: Vec<Vec<f64>> = (0..11)
+        .map(|j| {
+            let s = j as f64 / 10.0;
+            vec![0.1 * s, 0.12 * (std::f64::consts::PI * s).sin()]
+        })
+        .collect();
+    let v = verify_path(2, &path, &reference, &[0.1, 0.0], &[], 0.0, 0.0).unwrap();
+    assert!(!v.success);
+    assert!(
+        v.reason.as_deref().unwrap().contains("strays 0.120000 m"),
+        "{:?}",
+        v.reason
+    );
+    // the same swing at 9 cm stays within the skill's extent (10 cm)
+    let near: Vec<Vec<f64>> = path.iter().map(|p| vec![p[0], 0.75 * p[1]]).collect();
+    let v = verify_path(2, &near, &reference, &[0.1, 0.0], &[], 0.0, 0.0).unwrap();
+    assert!(v.success, "{:?}", v.reason);
 }

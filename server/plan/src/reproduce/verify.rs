@@ -1,7 +1,8 @@
 //! Verification of any path: the tool swept along every segment, its exact
 //! signed surface-to-surface clearance to every obstacle, start and goal
 //! inside grown obstacles, the goal error and the deviation from the
-//! reference.
+//! reference (a path farther from the reference than the reference's own
+//! extent is not a reproduction of the skill, however clear it is).
 
 use super::answer::{ObstacleClearance, Verification};
 use super::request::Tuning;
@@ -44,8 +45,24 @@ pub fn verify_path(
     Ok(verify(&ctx, &p, &r, &p[0].clone(), &v3(goal), 0.0, vec![]))
 }
 
+/// Diagonal of the axis-aligned bounding box of `path`.
+pub(crate) fn extent(path: &[V3]) -> f64 {
+    let mut lo = V3::repeat(f64::INFINITY);
+    let mut hi = V3::repeat(f64::NEG_INFINITY);
+    for p in path {
+        lo = lo.inf(p);
+        hi = hi.sup(p);
+    }
+    if path.is_empty() {
+        0.0
+    } else {
+        (hi - lo).norm()
+    }
+}
+
 /// Verifies a path: swept clearance per obstacle, goal error, deviation from
-/// the reference (point by point at the same times), success and reason.
+/// the reference (point by point at the same times, at most the reference's
+/// own extent), success and reason.
 pub(crate) fn verify(
     ctx: &Ctx,
     traj: &[V3],
@@ -124,6 +141,13 @@ pub(crate) fn verify(
         let d = (a - b).norm();
         max_dev = max_dev.max(d);
         sum2 += d * d;
+    }
+    // a detour larger than the skill itself is not a reproduction of it
+    let extent = extent(reference);
+    if max_dev > extent {
+        reasons.push(format!(
+            "the path strays {max_dev:.6} m from the reference, more than the skill's own extent ({extent:.6} m, the diagonal of the reference's bounding box): the obstacles leave no reproduction of the skill"
+        ));
     }
     let success = reasons.is_empty() && traj.iter().all(|p| p.iter().all(|v| v.is_finite()));
     if !success && reasons.is_empty() {
