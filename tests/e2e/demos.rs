@@ -658,6 +658,13 @@ async fn joint_space_demonstrations_train_and_reproduce_with_the_whole_arm() {
         jt.max_tool_tilt
     );
     assert!(jt.bent_for_link.is_empty(), "{}", jt.bent_for_link);
+    // executed within the default joint limits: never faster than the answer
+    let answer_s = r.trajectory.last().unwrap().t;
+    assert!(
+        jt.executed_duration >= answer_s - 1e-9 && jt.executed_duration.is_finite(),
+        "{} s for a {answer_s} s answer",
+        jt.executed_duration
+    );
     let on_path = |jt: &pb::JointTrajectory, r: &pb::ReproduceResponse| {
         for (p, w) in jt.points.iter().zip(&r.trajectory) {
             let tool = chain.fk(&p.positions).unwrap().translation.vector;

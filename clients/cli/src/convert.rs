@@ -125,7 +125,8 @@ pub fn reproduction_json(r: &Reproduction, train_s: f64, reproduce_s: f64) -> Va
 
 /// Adds the whole-arm part of a response (when present) to a reproduction
 /// result document: `joint_trajectory` (`joint_names`, `points` with `t`,
-/// `positions`, `velocities`; `max_tool_tilt`), one more entry per link and
+/// `positions`, `velocities`; `max_tool_tilt`; `executed_duration_s` and
+/// `executed_over_demonstrated`), one more entry per link and
 /// obstacle in `verification.clearances` (with `link`), and
 /// `verification.arm_min_clearance`, `worst_link`, `worst_obstacle`.
 pub fn add_whole_arm_json(doc: &mut Value, r: &pb::ReproduceResponse) {
@@ -156,7 +157,13 @@ pub fn add_whole_arm_json(doc: &mut Value, r: &pb::ReproduceResponse) {
         "max_tool_tilt": num(jt.max_tool_tilt),
         "bent_for_link": jt.bent_for_link,
         "bent_for_obstacle": jt.bent_for_obstacle,
+        "executed_duration_s": num(jt.executed_duration),
     });
+    let demonstrated = r.reference.last().map(|w| w.t).unwrap_or(0.0);
+    if demonstrated > 0.0 && jt.executed_duration > 0.0 {
+        doc["joint_trajectory"]["executed_over_demonstrated"] =
+            num(jt.executed_duration / demonstrated);
+    }
 }
 
 fn state_name(s: i32) -> &'static str {

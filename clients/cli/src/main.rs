@@ -832,6 +832,15 @@ fn print_arm_summary(r: &pb::ReproduceResponse) {
         },
         jt.max_tool_tilt.to_degrees(),
     );
+    let demonstrated = r.reference.last().map(|w| w.t).unwrap_or(0.0);
+    if jt.executed_duration > 0.0 && demonstrated > 0.0 {
+        out!(
+            "  on the robot (default joint limits, rest to rest): {:.2} s, {:.2}x the demonstrated {:.2} s",
+            jt.executed_duration,
+            jt.executed_duration / demonstrated,
+            demonstrated
+        );
+    }
     if !jt.bent_for_link.is_empty() {
         out!(
             "  tool path bent away from {}: the arm's null space alone could not keep {} clear",

@@ -9,7 +9,6 @@ mod msgs;
 mod obstacles;
 mod plan;
 mod ros;
-mod timing;
 mod track;
 
 use std::path::PathBuf;

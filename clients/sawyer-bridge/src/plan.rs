@@ -5,7 +5,10 @@ use lfd_kinematics::nalgebra::{Rotation3, Vector3};
 use lfd_kinematics::{Chain, IkOptions, IkTarget, OrientationTarget, sawyer};
 use serde::Serialize;
 
-use crate::timing::{Limits, RetimeOptions, Timed, retime};
+use lfd_kinematics::retime::{
+    DEFAULT_ACCEL_PER_VELOCITY, DEFAULT_JERK_PER_ACCELERATION, DEFAULT_SPEED_RATIO, Limits,
+    RetimeOptions, Timed, retime,
+};
 
 /// Where a 2-D task frame lies in the base frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -64,9 +67,9 @@ pub struct PlanSettings {
 impl Default for PlanSettings {
     fn default() -> Self {
         Self {
-            speed_ratio: 0.3,
-            accel_per_velocity: 2.0,
-            jerk_per_acceleration: 10.0,
+            speed_ratio: DEFAULT_SPEED_RATIO,
+            accel_per_velocity: DEFAULT_ACCEL_PER_VELOCITY,
+            jerk_per_acceleration: DEFAULT_JERK_PER_ACCELERATION,
             free_yaw: false,
             tracking_tolerance: 1e-3,
         }
@@ -151,24 +154,13 @@ pub fn sample(points: &[TrajPoint], t: f64) -> (Vec<f64>, Vec<f64>) {
 /// The joint limits the trajectory is timed for: the URDF velocity limits ×
 /// the speed ratio, and acceleration and jerk limits derived from them.
 pub fn timing_limits(chain: &Chain, settings: &PlanSettings) -> Limits {
-    let velocity: Vec<f64> = chain
-        .limits()
-        .iter()
-        .map(|l| l.velocity * settings.speed_ratio)
-        .collect();
-    let acceleration: Vec<f64> = velocity
-        .iter()
-        .map(|v| v * settings.accel_per_velocity)
-        .collect();
-    let jerk = acceleration
-        .iter()
-        .map(|a| a * settings.jerk_per_acceleration)
-        .collect();
-    Limits {
-        velocity,
-        acceleration,
-        jerk,
-    }
+    let urdf: Vec<f64> = chain.limits().iter().map(|l| l.velocity).collect();
+    Limits::scaled(
+        &urdf,
+        settings.speed_ratio,
+        settings.accel_per_velocity,
+        settings.jerk_per_acceleration,
+    )
 }
 
 /// Points of a timed spline, shifted by `t_off`, skipping the first `skip`.
@@ -203,7 +195,7 @@ fn to_segment(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
 }
 
 /// Solves IK along `cartesian` (tool pointing down), times the joint path
-/// (see [`crate::timing`]: the skill's time stamps wherever the velocity,
+/// (see [`lfd_kinematics::retime`]: the skill's time stamps wherever the velocity,
 /// acceleration and jerk limits allow, local slowdowns elsewhere) and checks
 /// that FK of the result tracks the path within the tolerance — all before
 /// anything moves. `times` are the skill's waypoint times. With `current`

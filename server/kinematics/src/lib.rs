@@ -18,6 +18,7 @@ pub mod collision;
 mod error;
 pub mod ik;
 mod model;
+pub mod retime;
 pub mod sawyer;
 
 pub use avoid::{ArmGeometry, ArmObstacle, AvoidOptions};

@@ -139,6 +139,12 @@ pub struct ArmPlan {
     /// The obstacle it bent away from (empty when not bent).
     #[serde(default)]
     pub bent_for_obstacle: String,
+    /// Duration of executing the joint path rest to rest with the default
+    /// joint limits ([`lfd_kinematics::retime`], the Sawyer bridge's time
+    /// parameterisation): the skill's time stamps wherever the limits allow,
+    /// slowed down locally elsewhere; seconds (0 for fewer than 2 points).
+    #[serde(default)]
+    pub executed_duration: f64,
 }
 
 /// What can be wrong with a whole-arm request.
@@ -409,6 +415,7 @@ impl WholeArm {
                 }
             }
         }
+        let executed_duration = executed_duration(qs, trajectory, &limits);
         if vratio > 1.0 {
             reasons.push(format!(
                 "joint {} would move at {:.2} rad/s after waypoint {} (limit {:.2} rad/s)",
@@ -435,8 +442,33 @@ impl WholeArm {
             reason: (!reasons.is_empty()).then(|| reasons.join("; ")),
             bent_for_link: String::new(),
             bent_for_obstacle: String::new(),
+            executed_duration,
         })
     }
+}
+
+/// Rest-to-rest duration of the joint path `qs` at the waypoints' times,
+/// timed with the default limits derived from the joints' velocity limits.
+fn executed_duration(
+    qs: &[Vec<f64>],
+    trajectory: &[crate::Waypoint],
+    limits: &[lfd_kinematics::JointLimits],
+) -> f64 {
+    use lfd_kinematics::retime::{Limits, RetimeOptions, retime};
+    if qs.len() < 2 {
+        return 0.0;
+    }
+    let nominal: Vec<f64> = trajectory.windows(2).map(|w| w[1].t - w[0].t).collect();
+    let urdf: Vec<f64> = limits.iter().map(|l| l.velocity).collect();
+    retime(
+        qs,
+        &nominal,
+        &Limits::default_for(&urdf),
+        &RetimeOptions::default(),
+    )
+    .ok()
+    .and_then(|t| t.times.last().copied())
+    .unwrap_or(0.0)
 }
 
 /// Makes the task-space verification tell the whole-arm outcome: a plan whose

@@ -555,3 +555,32 @@ fn a_cup_the_hand_would_hit_bends_the_tool_path() {
     };
     check_independently("cup beside the sweep", &sc, &p, params.margin);
 }
+
+#[test]
+fn the_executed_duration_keeps_a_slow_pace_and_stretches_a_fast_one() {
+    let (_, mut sc) = scenes().remove(0);
+    // 25 cm in 3 s, starting and ending at full speed: within the default
+    // limits the robot keeps the skill's time stamps but for the
+    // rest-to-rest ends
+    let slow = sc.plan(ArmMode::Plain, MARGIN);
+    let t_slow = slow.points.last().unwrap().t;
+    assert!(
+        slow.executed_duration >= t_slow - 1e-9 && slow.executed_duration < 1.6 * t_slow,
+        "{} s for a {t_slow} s skill",
+        slow.executed_duration
+    );
+    // avoiding the box moves the elbow through its null space: never faster
+    // than the skill either
+    let avoid = sc.plan(ArmMode::Avoid, MARGIN);
+    assert!(avoid.executed_duration >= t_slow - 1e-9);
+    // the same path in 0.2 s asks for more than the joints may do: the
+    // execution is slower than the skill, never faster
+    sc.path = line([-0.15, 0.0], [0.1, 0.0], 200, 0.2);
+    let fast = sc.plan(ArmMode::Plain, MARGIN);
+    assert!(fast.max_velocity_ratio > 1.0, "{}", fast.max_velocity_ratio);
+    assert!(
+        fast.executed_duration > 2.0 * 0.2,
+        "{} s for a 0.2 s skill",
+        fast.executed_duration
+    );
+}

@@ -602,6 +602,7 @@ pub fn reproduction_to_pb(o: &ReproduceOutcome) -> pb::ReproduceResponse {
             max_tool_tilt: a.max_tool_tilt,
             bent_for_link: a.bent_for_link.clone(),
             bent_for_obstacle: a.bent_for_obstacle.clone(),
+            executed_duration: a.executed_duration,
         }),
     }
 }

@@ -37,6 +37,13 @@
 //! acceleration and velocity"), the goal here is different: not the fastest
 //! motion, but the demonstrated one wherever it is feasible.
 
+/// Share of the URDF velocity limits a trajectory is timed for by default.
+pub const DEFAULT_SPEED_RATIO: f64 = 0.3;
+/// Default acceleration limit per unit of velocity limit, 1/s.
+pub const DEFAULT_ACCEL_PER_VELOCITY: f64 = 2.0;
+/// Default jerk limit per unit of acceleration limit, 1/s.
+pub const DEFAULT_JERK_PER_ACCELERATION: f64 = 10.0;
+
 /// Per-joint limits (all > 0).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Limits {
@@ -46,6 +53,41 @@ pub struct Limits {
     pub acceleration: Vec<f64>,
     /// Jerk, rad/s³.
     pub jerk: Vec<f64>,
+}
+
+impl Limits {
+    /// Limits derived from the joints' velocity limits (URDF): velocity ×
+    /// `speed_ratio`, acceleration = velocity × `accel_per_velocity`, jerk =
+    /// acceleration × `jerk_per_acceleration`.
+    pub fn scaled(
+        urdf_velocity: &[f64],
+        speed_ratio: f64,
+        accel_per_velocity: f64,
+        jerk_per_acceleration: f64,
+    ) -> Self {
+        let velocity: Vec<f64> = urdf_velocity.iter().map(|v| v * speed_ratio).collect();
+        let acceleration: Vec<f64> = velocity.iter().map(|v| v * accel_per_velocity).collect();
+        let jerk = acceleration
+            .iter()
+            .map(|a| a * jerk_per_acceleration)
+            .collect();
+        Self {
+            velocity,
+            acceleration,
+            jerk,
+        }
+    }
+
+    /// [`Limits::scaled`] with the default ratios (what the Sawyer bridge
+    /// executes with unless told otherwise).
+    pub fn default_for(urdf_velocity: &[f64]) -> Self {
+        Self::scaled(
+            urdf_velocity,
+            DEFAULT_SPEED_RATIO,
+            DEFAULT_ACCEL_PER_VELOCITY,
+            DEFAULT_JERK_PER_ACCELERATION,
+        )
+    }
 }
 
 /// A timed spline: knots with positions, velocities and accelerations.
