@@ -316,14 +316,25 @@ impl Browser {
         }
     }
 
-    /// Clicks `css` (real mouse events).
+    /// Clicks `css` (real mouse events). A page that re-renders between
+    /// finding the element and clicking it (a list refreshed by a search)
+    /// leaves a stale reference: the element is found again, for up to 2 s.
     pub fn click(&self, css: &str) {
-        let e = self.element(css);
-        self.call(
-            "POST",
-            &self.s(&format!("/element/{e}/click")),
-            Some(json!({})),
-        );
+        let deadline = Instant::now() + Duration::from_secs(2);
+        loop {
+            let e = self.element(css);
+            let path = self.s(&format!("/element/{e}/click"));
+            let r = http(self.addr, "POST", &path, &[], Some("{}"))
+                .unwrap_or_else(|err| panic!("webdriver POST {path}: {err}"));
+            if r.status == 200 {
+                return;
+            }
+            let stale = r.body.contains("stale element reference");
+            if !stale || Instant::now() >= deadline {
+                panic!("webdriver POST {path}: HTTP {}: {}", r.status, r.body);
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
     }
 
     /// Types `text` into `css` (real key events).
