@@ -189,7 +189,7 @@ impl Scenario {
                 if let Some(k) = tm.get("components") {
                     if let Some(other) = ["criterion", "max_components", "min_components"]
                         .iter()
-                        .find(|k| tm.contains_key(**k))
+                        .find(|k| tm.contains_key(k))
                     {
                         return Err(p.err(
                             &format!("train.{other}"),

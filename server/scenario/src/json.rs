@@ -3,6 +3,35 @@
 use crate::ScenarioError;
 use serde_json::{Map, Value};
 
+/// A checked JSON object. An optional key given as `null` reads as absent
+/// ([`Obj::get`]); a required key given as `null` is refused by the reader of
+/// its type ("expected …, got null").
+pub(crate) struct Obj<'v>(&'v Map<String, Value>);
+
+impl<'v> Obj<'v> {
+    /// The value of `key`, `None` when it is absent or `null`.
+    pub(crate) fn get(&self, key: &str) -> Option<&'v Value> {
+        self.0.get(key).filter(|v| !v.is_null())
+    }
+    /// Every key of the object, `null` values included (a shape key given as
+    /// `null` is a shape the reader refuses, not a missing shape).
+    pub(crate) fn keys(&self) -> impl Iterator<Item = &'v String> {
+        self.0.keys()
+    }
+    /// Whether `key` is given (not absent, not `null`).
+    pub(crate) fn contains_key(&self, key: &str) -> bool {
+        self.get(key).is_some()
+    }
+}
+
+impl<'v> std::ops::Index<&str> for Obj<'v> {
+    type Output = Value;
+    /// The value of a required key (present, checked by [`P::obj`]).
+    fn index(&self, key: &str) -> &Value {
+        &self.0[key]
+    }
+}
+
 /// Reader of one file's JSON values; errors carry its name.
 pub(crate) struct P<'a> {
     /// File name as given.
@@ -27,7 +56,7 @@ impl P<'_> {
         v: &'v Value,
         allowed: &[&str],
         required: &[&str],
-    ) -> Result<&'v Map<String, Value>, ScenarioError> {
+    ) -> Result<Obj<'v>, ScenarioError> {
         let m = v
             .as_object()
             .ok_or_else(|| self.err(key, format!("expected an object, got {}", kind(v))))?;
@@ -44,7 +73,7 @@ impl P<'_> {
                 return Err(self.err(&join(key, r), "missing required key"));
             }
         }
-        Ok(m)
+        Ok(Obj(m))
     }
     pub(crate) fn num(&self, key: &str, v: &Value) -> Result<f64, ScenarioError> {
         let x = v

@@ -144,6 +144,41 @@ fn malformed_files_are_rejected_naming_file_key_and_problem() {
 }
 
 #[test]
+fn optional_keys_given_as_null_read_as_absent() {
+    let text = r#"{"dimension": 2, "demonstrations": [{"id": null, "samples": [[0,0,0],[1,1,1],[2,2,2],[3,3,3]]}],
+        "name": null, "train": null, "start": null, "goal": null, "tool_radius": null, "margin": null,
+        "steps": null, "confidence": null, "obstacles": null}"#;
+    let s = Scenario::parse("nulls.json", text).unwrap();
+    let d = lfd_plan::reproduce::ReproduceParams::default();
+    assert_eq!(s.name, "nulls");
+    assert_eq!(s.start, None);
+    assert_eq!(s.goal, None);
+    assert_eq!(s.tool_radius, d.tool_radius);
+    assert_eq!(s.margin, d.margin);
+    assert_eq!(s.steps, d.steps);
+    assert!(s.obstacles.is_empty());
+    assert_eq!(s.demonstrations[0].0, "demo-0");
+    // a required key given as null is still refused, naming its type
+    let e = Scenario::parse("nulls.json", r#"{"dimension": 2, "demonstrations": null}"#)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("demonstrations: expected an array, got null"),
+        "{e}"
+    );
+    let e = Scenario::parse(
+        "nulls.json",
+        r#"{"dimension": 2, "demonstrations": [{"samples": [[0,0,0],[1,1,1],[2,2,2],[3,3,3]]}], "obstacles": [{"id": "o", "sphere": {"center": [0, 0], "radius": null}}]}"#,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("obstacles[0].sphere.radius: expected a number, got null"),
+        "{e}"
+    );
+}
+
+#[test]
 fn selection_train_spec_converts() {
     let text = r#"{"dimension": 3, "demonstrations": [{"samples": [[0,0,0,0],[1,1,1,1],[2,2,2,2],[3,3,3,3]]}],
         "train": {"criterion": "aic", "max_components": 4}, "obstacles": [{"id": "b", "box": {"center": [0,0,0], "half_extents": [1,1,1], "orientation": [0,0,0,1]}}]}"#;

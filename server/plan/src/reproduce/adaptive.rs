@@ -19,6 +19,7 @@
 //!    stiffness 1/σ_i² along n_o (σ_i² = n_oᵀ Σ_ss,i n_o: where the
 //!    demonstrations varied a component moves freely), then scales it so
 //!    that D reaches every lift.
+use super::answer::Verification;
 use super::reference::blend_weights;
 use super::scene::{Ctx, Prepared, SceneObstacle};
 use super::smooth::{smooth_path, smoothing_weights};
@@ -33,6 +34,9 @@ pub(crate) struct AdaptiveOutcome {
     pub(crate) moved: Vec<usize>,
     /// Mean shift Δμ_i of every component.
     pub(crate) dmu: Vec<V3>,
+    /// The answer's verification (with no goal error and no adjusted
+    /// components filled in), when the method had to verify it to choose it.
+    pub(crate) verification: Option<Verification>,
 }
 
 /// Runs the method with each obstacle on its own side; if the result fails
@@ -51,36 +55,40 @@ pub(crate) fn adaptive_best(p: &Prepared) -> AdaptiveOutcome {
     // then clearance: a failed answer shows the obstacle that blocks the
     // skill, not a detour around the whole scene
     let size = extent(reference).max(1e-12);
-    let check = |o: &AdaptiveOutcome| {
-        let v = verify(ctx, &o.path, reference, start, goal, 0.0, vec![]);
+    let score = |v: &Verification| {
         let beyond = (v.max_deviation / size - 1.0).max(0.0);
         (v.success, -beyond, v.min_clearance)
+    };
+    let check = |mut o: AdaptiveOutcome| {
+        let v = verify(ctx, &o.path, reference, start, goal, 0.0, vec![]);
+        let s = score(&v);
+        o.verification = Some(v);
+        (s, o)
     };
     let ladder = smoothing_ladder(ctx.tuning);
     let run = |grouping: bool| {
         let adjusted = adjust(p, grouping);
         let first = smooth_adjusted(p, &adjusted, ladder[0]);
         if adjusted.untouched {
-            return (first, (true, 0.0, f64::INFINITY));
+            return ((true, 0.0, f64::INFINITY), first);
         }
-        let mut best = (check(&first), first);
+        let mut best = check(first);
         for &length in &ladder[1..] {
             if best.0.0 {
                 break;
             }
-            let out = smooth_adjusted(p, &adjusted, length);
-            let v = check(&out);
-            if v > best.0 {
-                best = (v, out);
+            let out = check(smooth_adjusted(p, &adjusted, length));
+            if out.0 > best.0 {
+                best = out;
             }
         }
-        (best.1, best.0)
+        best
     };
-    let (first, v1) = run(false);
+    let (v1, first) = run(false);
     if ctx.scene.len() < 2 || v1.0 {
         return first;
     }
-    let (second, v2) = run(true);
+    let (v2, second) = run(true);
     if v2 > v1 { second } else { first }
 }
 
@@ -154,6 +162,7 @@ fn smooth_adjusted(p: &Prepared, adj: &Adjusted, length: f64) -> AdaptiveOutcome
         path,
         moved: adj.moved.clone(),
         dmu: adj.dmu.clone(),
+        verification: None,
     }
 }
 

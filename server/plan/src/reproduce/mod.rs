@@ -80,6 +80,7 @@ pub fn reproduce_with(
     let p = prepare(model, params, tuning)?;
     let dim = p.ctx.dim;
     let mut adjusted_means = vec![];
+    let mut chosen = None;
     let (traj, adjusted, goal_error) = match params.method {
         Method::None => (p.reference.clone(), vec![], 0.0),
         Method::Adaptive => {
@@ -92,6 +93,7 @@ pub fn reproduce_with(
                     (0..dim).map(|d| mu[d + 1] + out.dmu[i][d]).collect()
                 })
                 .collect();
+            chosen = out.verification;
             (out.path, out.moved, 0.0)
         }
         Method::ClassicApf => {
@@ -105,15 +107,22 @@ pub fn reproduce_with(
             (t, vec![], ge)
         }
     };
-    let mut verification = verify::verify(
-        &p.ctx,
-        &traj,
-        &p.reference,
-        &p.start,
-        &p.goal,
-        goal_error,
-        adjusted,
-    );
+    // the adaptive method verified its answer to choose it (goal error 0)
+    let mut verification = match chosen {
+        Some(mut v) => {
+            v.adjusted_components = adjusted;
+            v
+        }
+        None => verify::verify(
+            &p.ctx,
+            &traj,
+            &p.reference,
+            &p.start,
+            &p.goal,
+            goal_error,
+            adjusted,
+        ),
+    };
     verification.adjusted_means = adjusted_means;
     // the demonstrated timing, stretched locally where the path is longer
     let times = timing::time_stamps(&traj, &p.reference, &p.phases, model.duration);
