@@ -282,6 +282,41 @@ proptest! {
     }
 }
 
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(24))]
+    /// The adaptive method verifies its answer to choose it, and the answer
+    /// carries that verification: it is the one an independent check of the
+    /// returned path gives, on scenes that succeed and scenes that fail.
+    #[test]
+    fn the_reported_verification_is_that_of_the_returned_path(
+        discs in proptest::collection::vec((0.02f64..0.10, -0.01f64..0.01, 0.004f64..0.02), 1..4),
+        tool in 0.0f64..0.006,
+    ) {
+        let m = line_model(6, 2);
+        let obstacles: Vec<Obstacle> = discs
+            .iter()
+            .enumerate()
+            .map(|(i, &(s, across, r))| {
+                // at x = s on the line (0,0) → (0.12, 0.10), shifted across it
+                let (x, y) = (s, s * 0.10 / 0.12);
+                disc(&format!("o{i}"), [x - across * 0.64, y + across * 0.77], r)
+            })
+            .collect();
+        let mut p = params(obstacles.clone(), Method::Adaptive);
+        p.tool_radius = tool;
+        let r = reproduce(&m, &p).unwrap();
+        let path: Vec<Vec<f64>> = r.trajectory.iter().map(|w| w.position.clone()).collect();
+        let reference: Vec<Vec<f64>> = r.reference.iter().map(|w| w.position.clone()).collect();
+        let v = verify_path(2, &path, &reference, &m.goal, &obstacles, tool, p.margin).unwrap();
+        let got = &r.verification;
+        prop_assert_eq!(got.success, v.success);
+        prop_assert_eq!(got.min_clearance, v.min_clearance);
+        prop_assert_eq!(got.max_deviation, v.max_deviation);
+        prop_assert_eq!(got.rms_deviation, v.rms_deviation);
+        prop_assert_eq!(&got.reason, &v.reason);
+    }
+}
+
 /// Largest vertex turn (degrees) of the answer's waypoints.
 fn largest_vertex_turn(r: &Reproduction) -> f64 {
     r.trajectory
