@@ -65,7 +65,14 @@ pub(crate) fn adaptive_best(p: &Prepared) -> AdaptiveOutcome {
         o.verification = Some(v);
         (s, o)
     };
+    // a start or goal inside a grown obstacle fails every answer: no retry
+    // can mend it, so the first answer is the one shown
+    let hopeless = ctx.scene.iter().any(|o| {
+        ctx.clearance(o, start).0 < ctx.margin - 1e-9
+            || ctx.clearance(o, goal).0 < ctx.margin - 1e-9
+    });
     let ladder = smoothing_ladder(ctx.tuning);
+    let ladder = if hopeless { &ladder[..1] } else { &ladder[..] };
     let run = |grouping: bool| {
         let adjusted = adjust(p, grouping);
         let first = smooth_adjusted(p, &adjusted, ladder[0]);
@@ -85,7 +92,7 @@ pub(crate) fn adaptive_best(p: &Prepared) -> AdaptiveOutcome {
         best
     };
     let (v1, first) = run(false);
-    if ctx.scene.len() < 2 || v1.0 {
+    if ctx.scene.len() < 2 || v1.0 || hopeless {
         return first;
     }
     let (v2, second) = run(true);
