@@ -21,10 +21,25 @@
 //! positive solution at once and is checked for optimality through the
 //! primal, so a converged iteration of the smoothing stage costs the free
 //! set's factor and one primal recovery, not all of M.
+//! Two departures from the textbook method keep a cold solve cheap. A
+//! constraint leaving the free set takes its row out of the factor by a
+//! rank-one update of the rows below it, instead of refactoring them. And
+//! the most violated constraint enters together with up to seven more
+//! violated ones that are nearly decoupled from it and from each other
+//! (M_ij² < 10⁻² M_ii M_jj: constraints far apart along the path, where
+//! G has decayed); the batch is kept only when every member enters with a
+//! positive multiplier, else the most violated one enters alone, so each
+//! step still lowers the dual objective and the method stays finite.
 //! This is the dual approach of Goldfarb and Idnani (1983) specialised to a
 //! Hessian whose inverse columns are cheap.
 use super::band::{BandCholesky, LANES};
 use crate::geometry::V3;
+
+/// Most constraints entering the free set in one step.
+const MAX_BATCH: usize = 8;
+
+/// Two constraints are nearly decoupled when M_ij² < this × M_ii M_jj.
+const DECOUPLED: f64 = 1e-2;
 
 /// One linear constraint a · (Σ_t c_t e_{p_t}) ≥ β on one or two waypoints.
 #[derive(Debug, Clone, Copy)]
@@ -58,6 +73,8 @@ pub(crate) struct DualQp {
     z: Vec<f64>,
     w: Vec<f64>,
     scratch: Vec<f64>,
+    /// Candidates entering the free set together.
+    batch: Vec<usize>,
     /// Dual variables of the last solve.
     pub(crate) y: Vec<f64>,
 }
@@ -108,6 +125,7 @@ impl DualQp {
             z: Vec::new(),
             w: Vec::new(),
             scratch: Vec::new(),
+            batch: Vec::new(),
             y: Vec::new(),
         }
     }
@@ -289,14 +307,7 @@ impl DualQp {
                 break;
             }
             self.solve_free(&free, cons);
-            let (worst, zmin) = self
-                .z
-                .iter()
-                .enumerate()
-                .fold(
-                    (0, f64::INFINITY),
-                    |a, (u, &z)| if z < a.1 { (u, z) } else { a },
-                );
+            let zmin = self.z.iter().copied().fold(f64::INFINITY, f64::min);
             if zmin > 0.0 {
                 for (u, &i) in free.iter().enumerate() {
                     self.y[i] = self.z[u];
@@ -304,10 +315,14 @@ impl DualQp {
                 }
                 break;
             }
-            // drop every constraint without a positive solution at once (one
-            // refactor instead of one per constraint); the factor's rows
-            // before the first dropped one stay valid
-            let first = self.z.iter().position(|&z| z <= 0.0).unwrap_or(worst);
+            // drop every constraint without a positive solution at once,
+            // taking their rows out of the factor (highest first, so the
+            // positions of the others stay put)
+            for u in (0..free.len()).rev() {
+                if self.z[u] <= 0.0 {
+                    self.remove_factor_row(u);
+                }
+            }
             let z = &self.z;
             let mut u = 0;
             free.retain(|_| {
@@ -315,8 +330,7 @@ impl DualQp {
                 u += 1;
                 keep
             });
-            valid = first;
-            self.truncate_factor(valid);
+            valid = free.len();
         }
         // the factor always matches `free` below (empty: no factor)
         if free.is_empty() {
@@ -355,25 +369,68 @@ impl DualQp {
                 }
                 c.beta - ae
             }));
-            let mut best = None;
-            let mut bw = tol;
+            // the most violated constraint, and with it (a batch) further
+            // violated ones nearly decoupled from it and from each other
+            self.batch.clear();
             for i in 0..m {
-                if !in_free[i] && self.w[i] > bw {
-                    bw = self.w[i];
-                    best = Some(i);
+                if !in_free[i] && self.w[i] > tol {
+                    self.batch.push(i);
                 }
             }
-            let Some(add) = best else { break };
+            if self.batch.is_empty() {
+                break;
+            }
+            let w = &self.w;
+            self.batch
+                .sort_unstable_by(|&a, &b| w[b].total_cmp(&w[a]).then(a.cmp(&b)));
+            let mut chosen = 1;
+            for c in 1..self.batch.len() {
+                if chosen == MAX_BATCH {
+                    break;
+                }
+                let i = self.batch[c];
+                let decoupled = self.batch[..chosen].iter().all(|&j| {
+                    let mij = self.entry(cons, i, j);
+                    mij * mij < DECOUPLED * self.diag[i] * self.diag[j]
+                });
+                if decoupled {
+                    self.batch.swap(chosen, c);
+                    chosen += 1;
+                }
+            }
             if valid < free.len() && !self.factor_free(&free, valid, cons) {
                 return (iterations, false);
             }
             debug_assert_eq!(self.cinv.len(), free.len());
-            free.push(add);
-            in_free[add] = true;
-            if !self.append_free(&free, cons) {
-                // dependent on the free set: leave it out
-                free.pop();
-                return (iterations, false);
+            let before = free.len();
+            for b in 0..chosen {
+                let add = self.batch[b];
+                free.push(add);
+                in_free[add] = true;
+                if !self.append_free(&free, cons) {
+                    // dependent on the free set: leave it out
+                    free.pop();
+                    in_free[add] = false;
+                    if b == 0 {
+                        return (iterations, false);
+                    }
+                    break;
+                }
+            }
+            // z of the enlarged free set, when a batch already solved it
+            let mut solved = false;
+            if free.len() > before + 1 {
+                // a batch is kept only when all of it enters positive;
+                // else the most violated one enters alone (Lawson-Hanson)
+                self.solve_free(&free, cons);
+                solved = self.z[before..].iter().all(|&z| z > 0.0);
+                if !solved {
+                    for &i in &free[before + 1..] {
+                        in_free[i] = false;
+                    }
+                    free.truncate(before + 1);
+                    self.truncate_factor(before + 1);
+                }
             }
             valid = free.len();
             // inner loop: keep the free set's solution positive
@@ -385,7 +442,9 @@ impl DualQp {
                     }
                     valid = free.len();
                 }
-                self.solve_free(&free, cons);
+                if !std::mem::take(&mut solved) {
+                    self.solve_free(&free, cons);
+                }
                 // step from y towards z until the first free variable hits
                 // zero; that one (the blocking index) leaves the free set
                 // exactly, whatever the rounding of the step left in it
@@ -412,10 +471,19 @@ impl DualQp {
                     self.y[i] += alpha * (self.z[u] - self.y[i]);
                 }
                 self.y[free[blocking]] = 0.0;
-                let y = &mut self.y;
-                if let Some(u) = free.iter().position(|&i| y[i] <= 0.0) {
-                    valid = valid.min(u);
-                    self.truncate_factor(valid);
+                if valid == free.len() {
+                    for u in (0..free.len()).rev() {
+                        if self.y[free[u]] <= 0.0 {
+                            self.remove_factor_row(u);
+                        }
+                    }
+                    valid = free.iter().filter(|&&i| self.y[i] > 0.0).count();
+                } else {
+                    let y = &mut self.y;
+                    if let Some(u) = free.iter().position(|&i| y[i] <= 0.0) {
+                        valid = valid.min(u);
+                        self.truncate_factor(valid);
+                    }
                 }
                 let y = &mut self.y;
                 free.retain(|&i| {
@@ -452,6 +520,52 @@ impl DualQp {
     fn truncate_factor(&mut self, rows: usize) {
         self.chol.truncate(rows * (rows + 1) / 2);
         self.cinv.truncate(rows);
+    }
+
+    /// Takes row and column `u` out of the factor of M_PP: the rows above
+    /// it are unchanged, the trailing block L₂₂ becomes the factor of
+    /// L₂₂L₂₂ᵀ + l lᵀ (l: the removed column below the diagonal), a
+    /// rank-one update by rotations (Golub and Van Loan, Matrix
+    /// Computations, sec. 6.5.4) in O((p − u)²) instead of refactoring the
+    /// trailing rows in O((p − u) p²).
+    fn remove_factor_row(&mut self, u: usize) {
+        let p = self.cinv.len();
+        debug_assert!(u < p && self.chol.len() == p * (p + 1) / 2);
+        if u + 1 == p {
+            self.truncate_factor(u);
+            return;
+        }
+        // row by row (each row meets the rotations of the rows above it),
+        // written straight to its place in the smaller packed triangle
+        let rot = &mut self.scratch;
+        rot.clear();
+        let mut to = u * (u + 1) / 2;
+        for a in u + 1..p {
+            let from = a * (a + 1) / 2;
+            // columns before u are unchanged
+            self.chol.copy_within(from..from + u, to);
+            let mut x = self.chol[from + u];
+            for (l, cs) in self.chol[from + u + 1..from + a]
+                .iter_mut()
+                .zip(rot.chunks_exact(3))
+            {
+                let (c, s, cinv) = (cs[0], cs[1], cs[2]);
+                let nl = (*l + s * x) * cinv;
+                x = c * x - s * nl;
+                *l = nl;
+            }
+            let d = self.chol[from + a];
+            let r = (d * d + x * x).sqrt();
+            self.chol[from + a] = r;
+            rot.extend([r / d, x / d, d / r]);
+            self.chol.copy_within(from + u + 1..=from + a, to + u);
+            to += a;
+        }
+        self.chol.truncate(to);
+        self.cinv.remove(u);
+        for a in u..p - 1 {
+            self.cinv[a] = 1.0 / self.chol[a * (a + 1) / 2 + a];
+        }
     }
 
     /// Extends the factor of M_PP by the last constraint of `free` (O(p²)).
@@ -506,6 +620,54 @@ mod tests {
     use super::super::band::tests::{band_from_dense, beam};
     use super::*;
     use proptest::prelude::*;
+
+    /// Taking a row out of the factor gives the factor of the matrix
+    /// without that row and column (the factor is unique).
+    #[test]
+    fn removing_a_row_matches_refactoring_without_it() {
+        let p = 9;
+        // a symmetric positive definite M with couplings between all rows
+        let m = |i: usize, k: usize| -> f64 {
+            if i == k {
+                4.0 + i as f64
+            } else {
+                1.0 / (1.0 + (i as f64 - k as f64).abs()) + 0.1 * ((i * k) % 3) as f64
+            }
+        };
+        let factor = |rows: &[usize]| -> Vec<f64> {
+            let mut l = vec![];
+            for a in 0..rows.len() {
+                for c in 0..=a {
+                    let mut s = m(rows[a], rows[c]);
+                    for k in 0..c {
+                        s -= l[a * (a + 1) / 2 + k] * l[c * (c + 1) / 2 + k];
+                    }
+                    l.push(if c == a {
+                        s.sqrt()
+                    } else {
+                        s / l[c * (c + 1) / 2 + c]
+                    });
+                }
+            }
+            l
+        };
+        for u in 0..p {
+            let all: Vec<usize> = (0..p).collect();
+            let mut qp = DualQp::new(BandCholesky::new(band_from_dense(&beam(4, 1.0))).unwrap());
+            qp.chol = factor(&all);
+            qp.cinv = (0..p).map(|a| 1.0 / qp.chol[a * (a + 1) / 2 + a]).collect();
+            qp.remove_factor_row(u);
+            let rest: Vec<usize> = all.iter().copied().filter(|&i| i != u).collect();
+            let want = factor(&rest);
+            assert_eq!(qp.chol.len(), want.len());
+            for (g, w) in qp.chol.iter().zip(&want) {
+                assert!((g - w).abs() < 1e-12, "row {u}: {g} vs {w}");
+            }
+            for (a, c) in qp.cinv.iter().enumerate() {
+                assert!((c * want[a * (a + 1) / 2 + a] - 1.0).abs() < 1e-12);
+            }
+        }
+    }
 
     proptest! {
         #![proptest_config(ProptestConfig { cases: 64, rng_seed: proptest::test_runner::RngSeed::Fixed(0x9d5), ..ProptestConfig::default() })]
