@@ -67,10 +67,10 @@ pub(crate) fn adaptive_best(p: &Prepared) -> AdaptiveOutcome {
     };
     // a start or goal inside a grown obstacle fails every answer: no retry
     // can mend it, so the first answer is the one shown
-    let hopeless = ctx.scene.iter().any(|o| {
-        ctx.clearance(o, start).0 < ctx.margin - 1e-9
-            || ctx.clearance(o, goal).0 < ctx.margin - 1e-9
-    });
+    let hopeless = ctx
+        .scene
+        .iter()
+        .any(|o| ctx.inside_grown(o, start).is_some() || ctx.inside_grown(o, goal).is_some());
     let ladder = smoothing_ladder(ctx.tuning);
     let ladder = if hopeless { &ladder[..1] } else { &ladder[..] };
     let run = |grouping: bool| {

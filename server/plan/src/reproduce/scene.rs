@@ -130,6 +130,14 @@ impl Ctx<'_> {
         (d - self.r, n)
     }
 
+    /// The clearance of the tool at p to o when p lies inside o grown by
+    /// tool radius + margin (with a slack of 1e-9 m for rounding), else
+    /// None. A start or goal inside fails every answer.
+    pub(crate) fn inside_grown(&self, o: &SceneObstacle, p: &V3) -> Option<f64> {
+        let (c, _) = self.clearance(o, p);
+        (c < self.margin - 1e-9).then_some(c)
+    }
+
     /// Unit directions across the tangent t to try as push directions.
     pub(crate) fn across(&self, t: &V3) -> Vec<V3> {
         if self.dim == 2 {

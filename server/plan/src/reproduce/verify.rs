@@ -106,15 +106,13 @@ pub(crate) fn verify(
     }
     let slack = 1e-9;
     for (oi, o) in ctx.scene.iter().enumerate() {
-        let (cg, _) = ctx.clearance(o, goal);
-        if cg < ctx.margin - slack {
+        if let Some(cg) = ctx.inside_grown(o, goal) {
             reasons.push(format!(
                 "goal is inside obstacle {} grown by tool radius + margin (clearance {:.6} m < margin {:.6} m): move the goal or the obstacle",
                 o.obstacle.id, cg, ctx.margin
             ));
         }
-        let (cs, _) = ctx.clearance(o, start);
-        if cs < ctx.margin - slack {
+        if let Some(cs) = ctx.inside_grown(o, start) {
             reasons.push(format!("start is inside obstacle {} grown by tool radius + margin (clearance {:.6} m < margin {:.6} m)", o.obstacle.id, cs, ctx.margin));
         }
         let c = clearances[oi].clearance;
