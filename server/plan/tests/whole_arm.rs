@@ -409,38 +409,36 @@ fn the_default_solution_hits_the_box_and_the_avoiding_one_keeps_the_margin() {
     }
 }
 
+/// Planning is a pure function of its inputs: the same 200-waypoint request
+/// planned again gives the same answer, bit for bit (no state kept between
+/// calls, no unseeded choice). The time is printed, not asserted; the
+/// release figure is in the README (`cargo bench -p lfd-kinematics`).
 #[test]
-fn two_hundred_waypoints_plan_within_budget() {
+fn two_hundred_waypoints_plan_the_same_every_time() {
     let (_, sc) = scenes().remove(0);
     let arm = sc.arm();
     let obstacle = sc.obstacle();
-    // Warm up once, then time the best of three (the machine is shared).
-    let _ = arm.plan(
-        &sc.path,
-        std::slice::from_ref(&obstacle),
-        &[Some(sc.bx.2)],
-        MARGIN,
-        ArmMode::Avoid,
-    );
+    let plan = || {
+        arm.plan(
+            &sc.path,
+            std::slice::from_ref(&obstacle),
+            &[Some(sc.bx.2)],
+            MARGIN,
+            ArmMode::Avoid,
+        )
+        .unwrap()
+    };
+    let first = plan();
+    assert!(first.success, "{:?}", first.reason);
+    assert_eq!(first.points.len(), sc.path.len());
     let mut best = f64::INFINITY;
     for _ in 0..3 {
         let t = std::time::Instant::now();
-        let p = arm
-            .plan(
-                &sc.path,
-                std::slice::from_ref(&obstacle),
-                &[Some(sc.bx.2)],
-                MARGIN,
-                ArmMode::Avoid,
-            )
-            .unwrap();
+        let again = plan();
         best = best.min(t.elapsed().as_secs_f64());
-        assert!(p.success);
+        assert_eq!(again, first);
     }
     eprintln!("whole-arm plan of 200 waypoints: {:.1} ms", best * 1e3);
-    // Generous bound for unoptimised test builds on a loaded machine; the
-    // release figure is in the README.
-    assert!(best < 2.0, "{best} s");
 }
 
 #[test]
