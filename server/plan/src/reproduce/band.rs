@@ -6,10 +6,10 @@
 //! H = L Lᵀ costs O(n) and a column of G = H⁻¹ one forward and one backward
 //! substitution. The substitutions are first-order recurrences whose speed
 //! is bounded by the latency of each step, not by the arithmetic; the
-//! factor therefore keeps the reciprocals of its diagonal (a multiply
-//! instead of a divide per step) and [`BandCholesky::unit_columns`] runs
-//! four independent recurrences side by side (interleaved storage), which
-//! the processor overlaps.
+//! factor is therefore kept in unit-diagonal form (no divide or scaling on
+//! the chain, the newest value entering each step last) and
+//! [`BandCholesky::unit_columns`] runs four independent recurrences side
+//! by side (interleaved storage), which the processor overlaps.
 
 use crate::geometry::V3;
 
@@ -19,11 +19,14 @@ pub(crate) const BAND: usize = 2;
 /// Columns solved side by side in [`BandCholesky::unit_columns`].
 pub(crate) const LANES: usize = 4;
 
-/// Symmetric positive definite band matrix, factored: `l[i][k]` holds
-/// L(i, i − k) of H = L Lᵀ, and `inv[i]` = 1 / L(i, i).
+/// Symmetric positive definite band matrix, factored as H = L̃ Δ² L̃ᵀ with
+/// L̃ unit lower triangular (L = L̃ Δ is the Cholesky factor):
+/// `unit[i]` = [1 / L(i, i)², L̃(i, i − 1), L̃(i, i − 2)]. A substitution
+/// step through L̃ waits on one multiply and one subtraction of the step
+/// before, not also on a scaling by the diagonal (that is applied once,
+/// off the chain).
 pub(crate) struct BandCholesky {
-    l: Vec<[f64; BAND + 1]>,
-    inv: Vec<f64>,
+    unit: Vec<[f64; BAND + 1]>,
 }
 
 impl BandCholesky {
@@ -50,32 +53,43 @@ impl BandCholesky {
             }
             h[i][0] = d.sqrt();
         }
-        let inv = h.iter().map(|r| 1.0 / r[0]).collect();
-        Some(Self { l: h, inv })
+        let unit = (0..n)
+            .map(|i| {
+                let mut u = [1.0 / (h[i][0] * h[i][0]), 0.0, 0.0];
+                for k in 1..=BAND.min(i) {
+                    u[k] = h[i][k] / h[i - k][0];
+                }
+                u
+            })
+            .collect();
+        Some(Self { unit })
     }
 
     /// Order of the matrix.
     pub(crate) fn len(&self) -> usize {
-        self.l.len()
+        self.unit.len()
     }
 
     /// Solves H x = b in place.
     #[cfg(test)]
     pub(crate) fn solve(&self, b: &mut [f64]) {
-        let n = self.l.len();
+        let (n, u) = (self.unit.len(), &self.unit);
         for i in 0..n {
             let mut s = b[i];
             for k in 1..=BAND.min(i) {
-                s -= self.l[i][k] * b[i - k];
+                s -= u[i][k] * b[i - k];
             }
-            b[i] = s * self.inv[i];
+            b[i] = s;
+        }
+        for i in 0..n {
+            b[i] *= u[i][0];
         }
         for i in (0..n).rev() {
             let mut s = b[i];
             for k in 1..=BAND.min(n - 1 - i) {
-                s -= self.l[i + k][k] * b[i + k];
+                s -= u[i + k][k] * b[i + k];
             }
-            b[i] = s * self.inv[i];
+            b[i] = s;
         }
     }
 
@@ -83,28 +97,28 @@ impl BandCholesky {
     /// rows' vectors (one substitution for all three axes). The band is
     /// [`BAND`] = 2 wide, so each step reads the two rows before it.
     pub(crate) fn solve_v3(&self, b: &mut [V3]) {
-        let n = self.l.len();
+        let n = self.unit.len();
         debug_assert_eq!(b.len(), n);
         if n == 0 {
             return;
         }
-        let (l, inv) = (&self.l[..n], &self.inv[..n]);
+        let u = &self.unit[..n];
         let b = &mut b[..n];
-        // forward: L y = b
-        let (mut y2, mut y1) = (V3::zeros(), V3::zeros());
+        // forward: L̃ z = b, the newest value entering last
+        let (mut z2, mut z1) = (V3::zeros(), V3::zeros());
         for i in 0..n {
-            let r = &l[i];
-            let y = (b[i] - y1 * r[1] - y2 * r[2]) * inv[i];
-            b[i] = y;
-            y2 = y1;
-            y1 = y;
+            let r = &u[i];
+            let z = (b[i] - z2 * r[2]) - z1 * r[1];
+            b[i] = z * r[0];
+            z2 = z1;
+            z1 = z;
         }
-        // backward: Lᵀ x = y; row i of Lᵀ holds L(i+1, i) and L(i+2, i)
+        // backward: L̃ᵀ x = Δ⁻² z; row i of L̃ᵀ holds L̃(i+1, i) and L̃(i+2, i)
         let (mut x2, mut x1) = (V3::zeros(), V3::zeros());
         for i in (0..n).rev() {
-            let c1 = if i + 1 < n { l[i + 1][1] } else { 0.0 };
-            let c2 = if i + 2 < n { l[i + 2][2] } else { 0.0 };
-            let x = (b[i] - x1 * c1 - x2 * c2) * inv[i];
+            let c1 = if i + 1 < n { u[i + 1][1] } else { 0.0 };
+            let c2 = if i + 2 < n { u[i + 2][2] } else { 0.0 };
+            let x = (b[i] - x2 * c2) - x1 * c1;
             b[i] = x;
             x2 = x1;
             x1 = x;
@@ -115,7 +129,7 @@ impl BandCholesky {
     /// G[i, ps[c]] lands at `out[i * LANES + c]`. Unused lanes hold zeros.
     pub(crate) fn unit_columns(&self, ps: &[usize], out: &mut Vec<f64>) {
         debug_assert!(!ps.is_empty() && ps.len() <= LANES);
-        let n = self.l.len();
+        let n = self.unit.len();
         out.clear();
         out.resize(n * LANES, 0.0);
         for (c, &p) in ps.iter().enumerate() {
@@ -124,30 +138,30 @@ impl BandCholesky {
         // forward: the right-hand sides are zero before their own index,
         // so the recurrence starts at the first of them from zeros
         let first = ps.iter().copied().min().unwrap_or(0);
-        let (l, inv) = (&self.l[..n], &self.inv[..n]);
+        let u = &self.unit[..n];
         let rows = &mut out[..n * LANES];
+        // forward through L̃ (the newest value entering last), then Δ⁻²
         let (mut y2, mut y1) = ([0.0; LANES], [0.0; LANES]);
         for i in first..n {
-            let (c1, c2, d) = (l[i][1], l[i][2], inv[i]);
+            let [d, c1, c2] = u[i];
             let row = &mut rows[i * LANES..(i + 1) * LANES];
             let mut y = [0.0; LANES];
             for c in 0..LANES {
-                y[c] = (row[c] - c1 * y1[c] - c2 * y2[c]) * d;
-                row[c] = y[c];
+                y[c] = (row[c] - c2 * y2[c]) - c1 * y1[c];
+                row[c] = y[c] * d;
             }
             y2 = y1;
             y1 = y;
         }
-        // backward: row i of Lᵀ holds L(i+1, i) and L(i+2, i)
+        // backward: row i of L̃ᵀ holds L̃(i+1, i) and L̃(i+2, i)
         let (mut x2, mut x1) = ([0.0; LANES], [0.0; LANES]);
         for i in (0..n).rev() {
-            let c1 = if i + 1 < n { l[i + 1][1] } else { 0.0 };
-            let c2 = if i + 2 < n { l[i + 2][2] } else { 0.0 };
-            let d = inv[i];
+            let c1 = if i + 1 < n { u[i + 1][1] } else { 0.0 };
+            let c2 = if i + 2 < n { u[i + 2][2] } else { 0.0 };
             let row = &mut rows[i * LANES..(i + 1) * LANES];
             let mut x = [0.0; LANES];
             for c in 0..LANES {
-                x[c] = (row[c] - c1 * x1[c] - c2 * x2[c]) * d;
+                x[c] = (row[c] - c2 * x2[c]) - c1 * x1[c];
                 row[c] = x[c];
             }
             x2 = x1;
