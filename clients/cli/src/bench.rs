@@ -338,27 +338,52 @@ async fn bench_rpc(sc: &crate::scen::Scenario, a: &BenchArgs, ui: &Ui) -> Result
         let clients = a.clients.max(1);
         ui.line(format!("bench: rpc Reproduce, {clients} clients for {:.1} s", a.rpc_seconds));
         let deadline = Duration::from_secs_f64(a.rpc_seconds.max(0.1));
-        let mut tasks = Vec::new();
-        let start = Instant::now();
-        for _ in 0..clients {
-            let mut c = rpc::connect(&srv.url).await?;
-            let req = req.clone();
-            tasks.push(tokio::spawn(async move {
-                let mut lat = Vec::new();
-                while start.elapsed() < deadline {
-                    let t0 = Instant::now();
-                    c.reproduce(req.clone()).await?;
-                    lat.push(t0.elapsed().as_secs_f64());
+        // The load generator runs on its own thread (a single-threaded
+        // runtime), so that its CPU time is its own: the server keeps the
+        // process's runtime and planning pool.
+        let url = srv.url.clone();
+        let process0 = cpu_seconds("/proc/self/stat");
+        let generator = std::thread::spawn(move || -> Result<Load> {
+            let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+            let cpu0 = cpu_seconds("/proc/thread-self/stat");
+            let start = Instant::now();
+            let lat = rt.block_on(async {
+                let mut tasks = Vec::new();
+                for _ in 0..clients {
+                    let mut c = rpc::connect(&url).await?;
+                    let req = req.clone();
+                    tasks.push(tokio::spawn(async move {
+                        let mut lat = Vec::new();
+                        while start.elapsed() < deadline {
+                            let t0 = Instant::now();
+                            let r = c.reproduce(req.clone()).await?.into_inner();
+                            let planning = r.timing.map_or(0.0, |t| t.reproduce_s);
+                            lat.push((t0.elapsed().as_secs_f64(), planning));
+                        }
+                        Ok::<_, tonic::Status>(lat)
+                    }));
                 }
-                Ok::<_, tonic::Status>(lat)
-            }));
-        }
-        let mut lat = Vec::new();
-        for t in tasks {
-            lat.extend(t.await??);
-        }
-        let wall = start.elapsed().as_secs_f64();
-        let n = lat.len();
+                let mut lat = Vec::new();
+                for t in tasks {
+                    lat.extend(t.await??);
+                }
+                Ok::<_, anyhow::Error>(lat)
+            })?;
+            let wall = start.elapsed().as_secs_f64();
+            let cpu = cpu_seconds("/proc/thread-self/stat")
+                .zip(cpu0)
+                .map(|(b, a)| b - a);
+            Ok((lat, wall, cpu))
+        });
+        let (samples, wall, generator_cpu) = tokio::task::spawn_blocking(move || generator.join())
+            .await?
+            .map_err(|_| anyhow::anyhow!("the RPC load generator panicked"))??;
+        let process_cpu = cpu_seconds("/proc/self/stat")
+            .zip(process0)
+            .map(|(b, a)| b - a);
+        let n = samples.len();
+        let planning: f64 = samples.iter().map(|s| s.1).sum();
+        let mut lat: Vec<f64> = samples.iter().map(|s| s.0).collect();
         let rpc = json!({
             "p50_s": percentile(&mut lat, 0.5),
             "p99_s": percentile(&mut lat, 0.99),
@@ -367,6 +392,10 @@ async fn bench_rpc(sc: &crate::scen::Scenario, a: &BenchArgs, ui: &Ui) -> Result
             "requests": n,
             "obstacles": sc.obstacles.len(),
             "steps": sc.steps,
+            "planning_per_request_s": planning / n.max(1) as f64,
+            "process_cpu_per_request_s": process_cpu.map(|c| c / n.max(1) as f64),
+            "load_generator_cpu_share": generator_cpu.map(|c| c / wall),
+            "process_cpu_share": process_cpu.map(|c| c / wall),
         });
         // Empty-RPC floor: health Check, one connection, sequential.
         let ch = rpc::channel(&srv.url).await?;
@@ -387,6 +416,23 @@ async fn bench_rpc(sc: &crate::scen::Scenario, a: &BenchArgs, ui: &Ui) -> Result
     .await;
     srv.shutdown().await;
     result
+}
+
+/// What the load generator measured: (round trip, server planning time)
+/// per request, the wall time of the load, its own CPU time.
+type Load = (Vec<(f64, f64)>, f64, Option<f64>);
+
+/// User + system CPU seconds of a process or thread from its `stat` file
+/// under /proc (fields 14 and 15, in the kernel's USER_HZ = 100 ticks);
+/// None where there is no /proc.
+fn cpu_seconds(stat: &str) -> Option<f64> {
+    let text = std::fs::read_to_string(stat).ok()?;
+    // the fields after the command name, which is in parentheses; the
+    // first of them is field 3
+    let rest = text.get(text.rfind(')')? + 1..)?;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
 }
 
 fn fmt_s(v: &Value) -> String {
@@ -450,6 +496,21 @@ pub fn table(v: &Value) -> String {
         s.push_str(&format!(
             "| Reproduce RPC throughput | {:.0} req/s |\n",
             v["rpc"]["throughput_per_s"].as_f64().unwrap_or(0.0)
+        ));
+        s.push_str(&format!(
+            "| Reproduce RPC per request: server planning / process CPU | {} / {} |\n",
+            fmt_s(&v["rpc"]["planning_per_request_s"]),
+            fmt_s(&v["rpc"]["process_cpu_per_request_s"])
+        ));
+        let share = |k: &str| {
+            v["rpc"][k]
+                .as_f64()
+                .map_or("-".to_string(), |c| format!("{:.2} cores", c))
+        };
+        s.push_str(&format!(
+            "| Reproduce RPC CPU use: whole process / load generator | {} / {} |\n",
+            share("process_cpu_share"),
+            share("load_generator_cpu_share")
         ));
         s.push_str(&format!(
             "| empty RPC (health Check) p50 / p99 | {} / {} |\n",

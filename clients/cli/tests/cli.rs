@@ -474,3 +474,40 @@ fn a_reader_that_goes_away_ends_the_output_quietly() {
     assert!(!stderr(&o).contains("panicked"), "{}", stderr(&o));
     assert!(head.starts_with(b"{"));
 }
+
+/// `lfd bench` over real gRPC (an in-process server on a fresh store): the
+/// RPC figures are consistent with each other, and the load generator's
+/// own CPU use is reported apart from the whole process's.
+#[test]
+fn bench_rpc_reports_latency_throughput_and_cpu_use() {
+    let file = data("sweep-0.json");
+    let o = lfd(&[
+        "bench",
+        "--scenario",
+        file.to_str().unwrap(),
+        "--repeats",
+        "1",
+        "--clients",
+        "2",
+        "--rpc-seconds",
+        "0.5",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v = one_json(&o);
+    let r = &v["rpc"];
+    let f = |k: &str| r[k].as_f64().unwrap_or_else(|| panic!("rpc.{k} in {r}"));
+    let n = r["requests"].as_u64().unwrap();
+    assert!(n > 0, "{r}");
+    assert_eq!(r["clients"], 2);
+    assert!(f("p50_s") > 0.0 && f("p50_s") <= f("p99_s"), "{r}");
+    // two clients one request at a time: at most two in flight
+    assert!(f("throughput_per_s") <= 2.0 / f("p50_s") * 2.0, "{r}");
+    // the server's planning is part of each round trip
+    assert!(f("planning_per_request_s") > 0.0, "{r}");
+    assert!(f("planning_per_request_s") < f("p99_s"), "{r}");
+    let cores = std::thread::available_parallelism().map_or(64, |c| c.get()) as f64;
+    let (load, all) = (f("load_generator_cpu_share"), f("process_cpu_share"));
+    assert!(load >= 0.0 && load <= all + 0.05 && all <= cores + 0.1, "{r}");
+    assert!(f("process_cpu_per_request_s") > 0.0, "{r}");
+}
