@@ -384,7 +384,8 @@ impl DualQp {
             self.batch
                 .sort_unstable_by(|&a, &b| w[b].total_cmp(&w[a]).then(a.cmp(&b)));
             let mut chosen = 1;
-            for c in 1..self.batch.len() {
+            // among the most violated few only (each test costs entries of M)
+            for c in 1..self.batch.len().min(4 * MAX_BATCH) {
                 if chosen == MAX_BATCH {
                     break;
                 }

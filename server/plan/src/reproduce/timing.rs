@@ -5,11 +5,17 @@
 //! waypoint come from the C² cubic spline through (t_j, x_j).
 use crate::geometry::V3;
 
-/// Smooth maximum of 1 and q: 1 + ((q − 1) + √((q − 1)² + δ²) − δ) / 2.
-/// Equals 1 at q = 1, follows q above, and never falls below 1 − δ/2.
+/// Smooth maximum of 1 and q: 1 + u² / (u + δ) for u = q − 1 > 0, else 1.
+/// Continuously differentiable (slope 0 at q = 1), never below 1 and never
+/// below q − δ: a path shorter than the reference never runs faster than
+/// demonstrated, a longer one keeps the demonstrated speed along it.
 fn stretch(q: f64, delta: f64) -> f64 {
     let u = q - 1.0;
-    1.0 + 0.5 * (u + (u * u + delta * delta).sqrt() - delta)
+    if u > 0.0 {
+        1.0 + u * u / (u + delta)
+    } else {
+        1.0
+    }
 }
 
 /// Time stamps of `path` given the `reference` at the phases and the
@@ -33,11 +39,7 @@ pub(crate) fn time_stamps(
         let lx = ((path[j + 1] - path[j]).norm_squared() + eps2).sqrt();
         let lr = ((reference[j + 1] - reference[j]).norm_squared() + eps2).sqrt();
         let q = lx / lr;
-        let s = if (q - 1.0).abs() < 1e-12 {
-            1.0
-        } else {
-            stretch(q, 0.02)
-        };
+        let s = stretch(q, 0.02);
         let dt = duration * (phases[j + 1] - phases[j]) * s;
         t.push(t[j] + dt);
     }
@@ -148,5 +150,32 @@ mod tests {
         assert!(t2[10] > 3.0);
         assert!((t2[4] - t[4]).abs() < 1e-12);
         assert!(t2.windows(2).all(|w| w[1] > w[0]));
+        // a shorter path (a corner of the reference cut) never runs faster
+        // than demonstrated: each step keeps at least its demonstrated time
+        let bent: Vec<V3> = (0..11)
+            .map(|i| V3::new(i as f64 * 0.01, 0.005 - (i as f64 - 5.0).abs() * 0.001, 0.0))
+            .collect();
+        let t3 = time_stamps(&r, &bent, &s, 3.0);
+        for j in 0..10 {
+            assert!(
+                t3[j + 1] - t3[j] >= 3.0 * (s[j + 1] - s[j]) * (1.0 - 1e-12),
+                "step {j}"
+            );
+        }
+        assert!((t3[10] - 3.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_stretch_is_a_smooth_maximum_of_one_and_the_ratio() {
+        let d = 0.02;
+        assert_eq!(stretch(0.5, d), 1.0);
+        assert_eq!(stretch(1.0, d), 1.0);
+        for q in [1.001, 1.01, 1.1, 2.0, 5.0] {
+            let s = stretch(q, d);
+            assert!(s > 1.0 && s <= q && s >= q - d, "q {q}: {s}");
+        }
+        // slope 0 at q = 1 from both sides, and no jump
+        let h = 1e-6;
+        assert!((stretch(1.0 + h, d) - 1.0) / h < 1e-3);
     }
 }
