@@ -508,6 +508,9 @@ fn bench_rpc_reports_latency_throughput_and_cpu_use() {
     assert!(f("planning_per_request_s") < f("p99_s"), "{r}");
     let cores = std::thread::available_parallelism().map_or(64, |c| c.get()) as f64;
     let (load, all) = (f("load_generator_cpu_share"), f("process_cpu_share"));
-    assert!(load >= 0.0 && load <= all + 0.05 && all <= cores + 0.1, "{r}");
+    assert!(
+        load >= 0.0 && load <= all + 0.05 && all <= cores + 0.1,
+        "{r}"
+    );
     assert!(f("process_cpu_per_request_s") > 0.0, "{r}");
 }
