@@ -297,15 +297,12 @@ impl DualQp {
                 free.push(i);
             }
         }
-        // rows of the factor that are valid: those of free[..valid] (the
-        // factor of a leading block depends on that block only)
-        let mut valid = 0;
+        // factored once; constraints then leave it by rank-one updates
+        if !self.factor_free(&free, cons) {
+            free.clear();
+        }
         while !free.is_empty() {
             iterations += 1;
-            if !self.factor_free(&free, valid, cons) {
-                free.clear();
-                break;
-            }
             self.solve_free(&free, cons);
             let zmin = self.z.iter().copied().fold(f64::INFINITY, f64::min);
             if zmin > 0.0 {
@@ -330,7 +327,6 @@ impl DualQp {
                 u += 1;
                 keep
             });
-            valid = free.len();
         }
         // the factor always matches `free` below (empty: no factor)
         if free.is_empty() {
@@ -353,7 +349,6 @@ impl DualQp {
                 return (iterations, true);
             }
         }
-        let mut valid = free.len();
         let max_outer = 3 * m + 10;
         for _ in 0..max_outer {
             // gradient w = β − M y = β − A e: the constraint violation of the
@@ -399,9 +394,6 @@ impl DualQp {
                     chosen += 1;
                 }
             }
-            if valid < free.len() && !self.factor_free(&free, valid, cons) {
-                return (iterations, false);
-            }
             debug_assert_eq!(self.cinv.len(), free.len());
             let before = free.len();
             for b in 0..chosen {
@@ -433,16 +425,10 @@ impl DualQp {
                     self.truncate_factor(before + 1);
                 }
             }
-            valid = free.len();
-            // inner loop: keep the free set's solution positive
+            // inner loop: keep the free set's solution positive; the factor
+            // always matches `free` (rows leave it by rank-one updates)
             for _ in 0..(m + 5) {
                 iterations += 1;
-                if valid < free.len() {
-                    if !self.factor_free(&free, valid, cons) {
-                        return (iterations, false);
-                    }
-                    valid = free.len();
-                }
                 if !std::mem::take(&mut solved) {
                     self.solve_free(&free, cons);
                 }
@@ -472,18 +458,9 @@ impl DualQp {
                     self.y[i] += alpha * (self.z[u] - self.y[i]);
                 }
                 self.y[free[blocking]] = 0.0;
-                if valid == free.len() {
-                    for u in (0..free.len()).rev() {
-                        if self.y[free[u]] <= 0.0 {
-                            self.remove_factor_row(u);
-                        }
-                    }
-                    valid = free.iter().filter(|&&i| self.y[i] > 0.0).count();
-                } else {
-                    let y = &mut self.y;
-                    if let Some(u) = free.iter().position(|&i| y[i] <= 0.0) {
-                        valid = valid.min(u);
-                        self.truncate_factor(valid);
+                for u in (0..free.len()).rev() {
+                    if self.y[free[u]] <= 0.0 {
+                        self.remove_factor_row(u);
                     }
                 }
                 let y = &mut self.y;
@@ -506,9 +483,9 @@ impl DualQp {
 
     /// Dense Cholesky of M_PP (packed lower triangle); false if not
     /// positive definite.
-    fn factor_free(&mut self, free: &[usize], from: usize, cons: &[Constraint]) -> bool {
-        self.truncate_factor(from);
-        for p in from + 1..=free.len() {
+    fn factor_free(&mut self, free: &[usize], cons: &[Constraint]) -> bool {
+        self.truncate_factor(0);
+        for p in 1..=free.len() {
             if !self.append_free(&free[..p], cons) {
                 return false;
             }
