@@ -32,8 +32,26 @@
 //! step still lowers the dual objective and the method stays finite.
 //! This is the dual approach of Goldfarb and Idnani (1983) specialised to a
 //! Hessian whose inverse columns are cheap.
+use std::cell::Cell;
+
 use super::band::{BandCholesky, LANES};
 use crate::geometry::V3;
+
+thread_local! {
+    /// The columns of G and the factor's buffer of the solver last dropped
+    /// on this thread, handed to the next one. A reproduction on 200 steps
+    /// computes most of G (about 400 kB); allocated afresh per request, that
+    /// buffer grew by doubling (copying as it went) and its free made the
+    /// allocator consolidate its free lists, both visible in profiles of a
+    /// server under load.
+    static SPARE: Cell<(Vec<f64>, Vec<f64>)> = const { Cell::new((Vec::new(), Vec::new())) };
+}
+
+/// Largest buffer kept for the next solver, in values (1 MiB: all of G for
+/// up to about 360 steps): a request with many more steps does not pin its
+/// memory to the thread, so a server's planning threads keep at most 2 MiB
+/// each between requests.
+const SPARE_AT_MOST: usize = 1 << 17;
 
 /// Most constraints entering the free set in one step.
 const MAX_BATCH: usize = 8;
@@ -114,13 +132,16 @@ impl DualQp {
     /// A solver for the Hessian factored in `h`.
     pub(crate) fn new(h: BandCholesky) -> Self {
         let n = h.len();
+        let (mut cols, mut chol) = SPARE.take();
+        cols.clear();
+        chol.clear();
         Self {
             h,
             slot: vec![usize::MAX; n],
-            cols: Vec::new(),
+            cols,
             slots: Vec::new(),
             diag: Vec::new(),
-            chol: Vec::new(),
+            chol,
             cinv: Vec::new(),
             z: Vec::new(),
             w: Vec::new(),
@@ -593,6 +614,17 @@ impl DualQp {
     }
 }
 
+impl Drop for DualQp {
+    /// Hands the large buffers to the next solver on this thread.
+    fn drop(&mut self) {
+        let cols = std::mem::take(&mut self.cols);
+        let chol = std::mem::take(&mut self.chol);
+        if cols.capacity() <= SPARE_AT_MOST && chol.capacity() <= SPARE_AT_MOST {
+            SPARE.set((cols, chol));
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::super::band::tests::{band_from_dense, beam};
@@ -645,6 +677,48 @@ mod tests {
                 assert!((c * want[a * (a + 1) / 2 + a] - 1.0).abs() < 1e-12);
             }
         }
+    }
+
+    /// A solver built after another one on the same thread starts from its
+    /// buffers (larger, holding old values) and answers bit for bit as a
+    /// solver with fresh ones, on a thread that never solved anything.
+    #[test]
+    fn reused_buffers_change_no_answer() {
+        fn problem(n: usize, turn: f64) -> (BandCholesky, Vec<Constraint>) {
+            let h = BandCholesky::new(band_from_dense(&beam(n, 30.0))).unwrap();
+            let cons = (1..n - 1)
+                .step_by(2)
+                .map(|p| Constraint {
+                    terms: [(p, 0.6), (p + 1, 0.4)],
+                    a: V3::new((turn * p as f64).cos(), (turn * p as f64).sin(), 0.0),
+                    beta: 0.1 + 0.01 * p as f64,
+                })
+                .collect();
+            (h, cons)
+        }
+        fn answer(n: usize) -> (Vec<V3>, Vec<f64>, usize) {
+            let (h, cons) = problem(n, 0.3);
+            let mut qp = DualQp::new(h);
+            let reused = qp.cols.capacity();
+            let mut e = vec![V3::zeros(); n];
+            qp.solve(&cons, &[], &mut e, 1e-12);
+            (e, qp.y.clone(), reused)
+        }
+        let fresh = std::thread::spawn(move || answer(12)).join().unwrap();
+        assert_eq!(fresh.2, 0, "a new thread has no buffers to hand on");
+        // a bigger problem first leaves its buffers behind
+        let (h, cons) = problem(40, 1.1);
+        let mut big = DualQp::new(h);
+        big.solve(&cons, &[], &mut vec![V3::zeros(); 40], 1e-12);
+        drop(big);
+        let again = answer(12);
+        assert!(
+            again.2 >= 40 * 12,
+            "the buffers were not handed on: {}",
+            again.2
+        );
+        assert_eq!(again.0, fresh.0);
+        assert_eq!(again.1, fresh.1);
     }
 
     proptest! {
