@@ -548,26 +548,34 @@ pub fn reproduce_from_pb(r: pb::ReproduceRequest) -> Result<engine::ReproduceReq
     })
 }
 
-fn waypoints(w: &[Waypoint]) -> Vec<pb::Waypoint> {
-    w.iter()
+/// Waypoints to the wire, moving their vectors (no copy per waypoint).
+fn waypoints(w: Vec<Waypoint>) -> Vec<pb::Waypoint> {
+    w.into_iter()
         .map(|p| pb::Waypoint {
             t: p.t,
-            position: p.position.clone(),
-            velocity: p.velocity.clone(),
-            acceleration: p.acceleration.clone(),
+            position: p.position,
+            velocity: p.velocity,
+            acceleration: p.acceleration,
         })
         .collect()
 }
 
-/// Reproduction to the wire.
-pub fn reproduction_to_pb(o: &ReproduceOutcome) -> pb::ReproduceResponse {
-    let Reproduction {
-        trajectory,
-        reference,
-        verification: v,
-    } = &o.reproduction;
-    let mut verification = verification_to_pb(v);
-    if let Some(a) = &o.arm {
+/// Reproduction to the wire (taking the answer, whose waypoints move).
+pub fn reproduction_to_pb(o: ReproduceOutcome) -> pb::ReproduceResponse {
+    let ReproduceOutcome {
+        reproduction:
+            Reproduction {
+                trajectory,
+                reference,
+                verification: v,
+            },
+        arm,
+        revision,
+        train_seconds,
+        reproduce_seconds,
+    } = o;
+    let mut verification = verification_to_pb(&v);
+    if let Some(a) = &arm {
         verification
             .clearances
             .extend(a.clearances.iter().map(|c| pb::ObstacleClearance {
@@ -584,24 +592,24 @@ pub fn reproduction_to_pb(o: &ReproduceOutcome) -> pb::ReproduceResponse {
         reference: waypoints(reference),
         verification: Some(verification),
         timing: Some(pb::Timing {
-            train_s: o.train_seconds,
-            reproduce_s: o.reproduce_seconds,
+            train_s: train_seconds,
+            reproduce_s: reproduce_seconds,
         }),
-        revision: o.revision,
-        joint_trajectory: o.arm.as_ref().map(|a| pb::JointTrajectory {
-            joint_names: a.joint_names.clone(),
+        revision,
+        joint_trajectory: arm.map(|a| pb::JointTrajectory {
+            joint_names: a.joint_names,
             points: a
                 .points
-                .iter()
+                .into_iter()
                 .map(|p| pb::JointTrajectoryPoint {
                     t: p.t,
-                    positions: p.positions.clone(),
-                    velocities: p.velocities.clone(),
+                    positions: p.positions,
+                    velocities: p.velocities,
                 })
                 .collect(),
             max_tool_tilt: a.max_tool_tilt,
-            bent_for_link: a.bent_for_link.clone(),
-            bent_for_obstacle: a.bent_for_obstacle.clone(),
+            bent_for_link: a.bent_for_link,
+            bent_for_obstacle: a.bent_for_obstacle,
             executed_duration: a.executed_duration,
         }),
     }
@@ -791,23 +799,23 @@ fn clearances_to_pb(c: &[lfd_plan::ObstacleClearance]) -> Vec<pb::ObstacleCleara
 }
 
 /// One Track answer to the wire.
-pub fn track_reply_to_pb(r: &engine::TrackReply) -> pb::TrackResponse {
-    let a = &r.answer;
+pub fn track_reply_to_pb(r: engine::TrackReply) -> pb::TrackResponse {
+    let mut a = r.answer;
+    let trajectory = std::mem::take(&mut a.trajectory)
+        .into_iter()
+        .map(|p| pb::Waypoint {
+            t: p.t,
+            position: p.position,
+            velocity: p.velocity,
+            acceleration: p.acceleration,
+        })
+        .collect();
     let v = &a.verification;
     pb::TrackResponse {
         sequence: r.sequence,
         update_t: r.update_t,
         splice_t: a.splice_t,
-        trajectory: a
-            .trajectory
-            .iter()
-            .map(|p| pb::Waypoint {
-                t: p.t,
-                position: p.position.clone(),
-                velocity: p.velocity.clone(),
-                acceleration: p.acceleration.clone(),
-            })
-            .collect(),
+        trajectory,
         status: track_status_to_pb(a.status) as i32,
         stopped: a.status == track::TrackStatus::Stopping,
         rate: a.rate,

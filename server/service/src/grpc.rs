@@ -291,7 +291,7 @@ impl SkillService for SkillServiceImpl {
     ) -> Result<Response<pb::ReproduceResponse>, Status> {
         let req = convert::reproduce_from_pb(request.into_inner())?;
         let out = self.engine.reproduce(req).await?;
-        Ok(Response::new(convert::reproduction_to_pb(&out)))
+        Ok(Response::new(convert::reproduction_to_pb(out)))
     }
 
     type TrackStream = TrackStream;
@@ -336,7 +336,7 @@ impl SkillService for SkillServiceImpl {
         let rx = self.engine.track(open, received, Box::pin(updates)).await?;
         let answers =
             futures::StreamExt::map(tokio_stream::wrappers::ReceiverStream::new(rx), |r| {
-                r.map(|x| convert::track_reply_to_pb(&x))
+                r.map(|x| convert::track_reply_to_pb(x))
                     .map_err(Status::from)
             });
         Ok(Response::new(Box::pin(answers)))

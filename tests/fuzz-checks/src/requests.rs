@@ -163,7 +163,7 @@ pub fn reproduce_checked(data: &[u8]) -> Option<bool> {
                 finite(&o.reproduction.reference),
                 "non-finite reference in an answer"
             );
-            let _ = convert::reproduction_to_pb(&o).encode_to_vec();
+            let _ = convert::reproduction_to_pb(o).encode_to_vec();
             Some(true)
         }
         Err(e) => {
