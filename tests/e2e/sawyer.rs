@@ -520,12 +520,32 @@ async fn bridge_tracks_the_skill_around_a_moving_marker() {
         "--obstacle-topic",
         "/perception/obstacles",
     ];
+    // a topic nobody publishes: the bridge refuses to move blind and never
+    // enables the robot
+    let mut silent = args.to_vec();
+    let at = silent.len() - 1;
+    silent[at] = "/perception/nobody";
+    silent.extend(["--marker-wait", "1"]);
+    let (code, rep, err) = run_bridge(&silent, &master, Duration::from_secs(60));
+    assert_ne!(code, 0, "a silent topic: {rep} {err}");
+    let said = format!("{rep} {err}");
+    assert!(
+        said.contains("no MarkerArray on /perception/nobody within 1 s"),
+        "{said}"
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    let rec = record(&rec_path);
+    assert_eq!(rec["enable_received"], 0, "enabled for a blind run: {rec}");
+    assert_eq!(rec["commands_received"], 0, "moved on a blind run: {rec}");
+
     let (code, rep, err) = run_bridge(&args, &master, Duration::from_secs(120));
     assert_eq!(code, 0, "tracking: {rep} {err}");
     assert_eq!(rep["outcome"], "succeeded", "{rep}");
     let tr = &rep["tracking"];
     assert_eq!(tr["obstacles"], 1, "{tr}");
-    assert!(tr["answers"].as_u64().unwrap() > 100, "{tr}");
+    // the live phase lasts a few seconds at 100 Hz; on a loaded machine the
+    // stream coalesces ticks, but it must keep answering
+    assert!(tr["answers"].as_u64().unwrap() > 30, "{tr}");
     assert!(
         tr["slowed_answers"].as_u64().unwrap() > 0,
         "the ball changed nothing: {tr}"

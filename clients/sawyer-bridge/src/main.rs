@@ -124,6 +124,10 @@ pub struct Args {
     /// for this long, seconds (the robot holds still meanwhile).
     #[arg(long, default_value_t = 5.0)]
     pub stop_timeout: f64,
+    /// With `--obstacle-topic`: the robot is not enabled until the topic's first
+    /// MarkerArray has arrived; the run fails when none has within this long, seconds.
+    #[arg(long, default_value_t = 5.0)]
+    pub marker_wait: f64,
     /// Live: largest joint deviation from the commanded trajectory before stopping, rad.
     #[arg(long, default_value_t = 0.15)]
     pub joint_tolerance: f64,
@@ -506,6 +510,12 @@ async fn track_live(args: &Args, chain: Chain, topic: &str) -> anyhow::Result<()
             args.stop_timeout
         );
     }
+    if !(args.marker_wait.is_finite() && args.marker_wait >= 0.0) {
+        bail!(
+            "--marker-wait must be a number of seconds >= 0, got {}",
+            args.marker_wait
+        );
+    }
     let master = args
         .ros_master
         .clone()
@@ -547,6 +557,7 @@ async fn track_live(args: &Args, chain: Chain, topic: &str) -> anyhow::Result<()
         orientation,
         0.95,
         args.stop_timeout,
+        args.marker_wait,
     )
     .await
     .map_err(|e| anyhow!(e))?;

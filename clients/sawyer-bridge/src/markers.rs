@@ -43,6 +43,8 @@ pub struct MarkerScene {
     shapes: BTreeMap<String, Obstacle>,
     /// Markers skipped (type or frame), for one warning each.
     pub skipped: BTreeMap<String, String>,
+    /// MarkerArray messages applied so far.
+    pub arrays: u64,
 }
 
 fn key(m: &Marker) -> String {
@@ -61,6 +63,7 @@ impl MarkerScene {
 
     /// Applies one MarkerArray.
     pub fn apply(&mut self, array: &MarkerArray) {
+        self.arrays += 1;
         let base_frame = self.base_frame.clone();
         for m in &array.markers {
             let k = key(m);

@@ -55,6 +55,9 @@ pub struct Report {
 pub trait Live: Send {
     /// The obstacle-marker topic to subscribe to, and the scene its messages update.
     fn markers(&self) -> (String, Arc<Mutex<MarkerScene>>);
+    /// How long to wait for the topic's first message before refusing to
+    /// move, seconds.
+    fn first_markers_within(&self) -> f64;
     /// The joints to command `t` seconds into the live phase (0 at its
     /// first tick), starting from `q0`, the approach's final joints.
     fn step(&mut self, t: f64, q0: &[f64]) -> LiveStep;
@@ -354,6 +357,17 @@ where
         return Err(format!(
             "nothing subscribes to {STOP}: refusing to move a robot that cannot be stopped"
         ));
+    }
+    // Tracking obstacles the bridge has not yet heard of would start blind:
+    // the robot is not enabled before the topic's first message.
+    if let Some(l) = &live {
+        let (topic, scene) = l.markers();
+        let secs = l.first_markers_within();
+        if !wait_connected(|| scene.lock().expect("lock").arrays > 0, secs).await {
+            return Err(format!(
+                "no MarkerArray on {topic} within {secs} s: refusing to track obstacles the bridge cannot see (a perception node publishes its scene periodically, an empty array when it sees nothing)"
+            ));
+        }
     }
     // Enable: Bool true on set_super_enable until /robot/state.enabled.
     if !wait_connected(|| enable.has_connected_clients(), 3.0).await {

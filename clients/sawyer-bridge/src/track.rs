@@ -7,11 +7,12 @@
 //! Each tick samples the latest plan at the live clock, maps the point to
 //! the base frame and solves IK from the previous tick's joints (tool
 //! pointing down), so the joints follow the task-space plan continuously;
-//! a joint step beyond its velocity limit over one period is clamped to it
-//! (and counted). The service splices every new plan continuously onto the
-//! one executing, and when no collision-free continuation exists its plan
-//! is a smooth stop; a stop that lasts longer than the stop timeout ends the
-//! run with the robot's stop.
+//! a joint step beyond its velocity limit over the time since the previous
+//! tick is clamped to it (and counted). The service splices every new plan
+//! continuously onto the one executing, and when no collision-free
+//! continuation exists its plan is a smooth stop; a stop that lasts longer
+//! than the stop timeout ends the run with the robot's stop. The robot is
+//! not enabled before the topic's first message has arrived.
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
@@ -26,6 +27,10 @@ use crate::ros::{Live, LiveStep};
 
 /// Control period of the stream, seconds.
 const DT: f64 = 0.01;
+
+/// The longest interval one joint step is allowed to cover, seconds (a
+/// longer stall does not license a larger jump).
+const MAX_GAP: f64 = 0.05;
 
 /// What the Track task last received.
 #[derive(Default)]
@@ -73,10 +78,12 @@ pub struct Tracking {
     chain: Chain,
     table: Option<Table>,
     orientation: OrientationTarget,
-    /// Largest joint step per period, rad.
-    max_step: Vec<f64>,
-    last_q: Option<Vec<f64>>,
+    /// Largest joint speed, rad/s (the limits × the speed ratio).
+    max_rate: Vec<f64>,
+    /// The previous tick: its live time and joints.
+    last: Option<(f64, Vec<f64>)>,
     stop_timeout: f64,
+    first_markers_within: f64,
     stopped_since: Option<f64>,
     clamped: usize,
     /// The first plan's first point, base frame (where the approach goes).
@@ -90,6 +97,36 @@ fn percentile(v: &[f64], q: f64) -> f64 {
     let mut s = v.to_vec();
     s.sort_by(f64::total_cmp);
     s[((q * s.len() as f64).ceil() as usize).clamp(1, s.len()) - 1]
+}
+
+/// The plan's position at live time `t`, linear between its points (held
+/// before the first and after the last).
+fn plan_at(plan: &[(f64, Vec<f64>)], t: f64) -> Vec<f64> {
+    let k = plan.partition_point(|(pt, _)| *pt <= t);
+    if k == 0 {
+        return plan[0].1.clone();
+    }
+    if k == plan.len() {
+        return plan[k - 1].1.clone();
+    }
+    let ((ta, a), (tb, b)) = (&plan[k - 1], &plan[k]);
+    let s = if tb > ta { (t - ta) / (tb - ta) } else { 1.0 };
+    a.iter().zip(b).map(|(a, b)| a + s * (b - a)).collect()
+}
+
+/// Bounds each joint's step from `last` to `rate × elapsed` (elapsed capped
+/// at [`MAX_GAP`]); true when a joint was clamped.
+fn clamp_step(q: &mut [f64], last: &[f64], rate: &[f64], elapsed: f64) -> bool {
+    let elapsed = elapsed.clamp(0.0, MAX_GAP);
+    let mut clamped = false;
+    for ((qi, li), rate) in q.iter_mut().zip(last).zip(rate) {
+        let (d, m) = (*qi - li, rate * elapsed);
+        if d.abs() > m {
+            *qi = li + d.signum() * m;
+            clamped = true;
+        }
+    }
+    clamped
 }
 
 fn plan_of(a: &pb::TrackResponse) -> Vec<(f64, Vec<f64>)> {
@@ -113,6 +150,7 @@ impl Tracking {
         orientation: OrientationTarget,
         speed_ratio: f64,
         stop_timeout: f64,
+        first_markers_within: f64,
     ) -> Result<Self, String> {
         let name = open.name.clone();
         let (tx, rx) = mpsc::channel::<pb::TrackRequest>(4);
@@ -182,7 +220,9 @@ impl Tracking {
                                     && !a.trajectory.is_empty()
                                     && a.status != pb::TrackStatus::Arrived as i32,
                             );
-                            s.plan = plan_of(&a);
+                            if !a.trajectory.is_empty() {
+                                s.plan = plan_of(&a);
+                            }
                             s.status = a.status;
                             s.stopped = a.stopped;
                         }
@@ -198,10 +238,10 @@ impl Tracking {
                 }
             });
         }
-        let max_step = chain
+        let max_rate = chain
             .limits()
             .iter()
-            .map(|l| l.velocity * speed_ratio.max(0.0) * DT)
+            .map(|l| l.velocity * speed_ratio.max(0.0))
             .collect();
         Ok(Self {
             topic: topic.to_string(),
@@ -211,9 +251,10 @@ impl Tracking {
             chain,
             table,
             orientation,
-            max_step,
-            last_q: None,
+            max_rate,
+            last: None,
             stop_timeout,
+            first_markers_within,
             stopped_since: None,
             clamped: 0,
             start,
@@ -251,15 +292,17 @@ impl Live for Tracking {
         (self.topic.clone(), self.scene.clone())
     }
 
+    fn first_markers_within(&self) -> f64 {
+        self.first_markers_within
+    }
+
     fn step(&mut self, t: f64, q0: &[f64]) -> LiveStep {
         let (point, status, stopped) = {
             let s = self.shared.lock().expect("lock");
             if let Some(e) = &s.error {
                 return LiveStep::Failed(e.clone());
             }
-            let plan = &s.plan;
-            let k = ((t - plan[0].0) / DT).round().max(0.0) as usize;
-            (plan[k.min(plan.len() - 1)].1.clone(), s.status, s.stopped)
+            (plan_at(&s.plan, t), s.status, s.stopped)
         };
         // the service gets the tick and the commanded tool position; when it
         // is still busy with the previous tick this one is dropped
@@ -271,7 +314,7 @@ impl Live for Tracking {
             },
             Err(e) => return LiveStep::Failed(e),
         };
-        let last = self.last_q.clone().unwrap_or_else(|| q0.to_vec());
+        let (last_t, last) = self.last.clone().unwrap_or_else(|| (t - DT, q0.to_vec()));
         let opts = IkOptions {
             rest: None,
             ..IkOptions::default()
@@ -280,16 +323,12 @@ impl Live for Tracking {
             Ok(sol) => sol.q,
             Err(e) => return LiveStep::Failed(format!("IK at t = {t:.2} s: {e}")),
         };
-        let mut clamped = false;
-        for ((qi, li), m) in q.iter_mut().zip(&last).zip(&self.max_step) {
-            let d = *qi - li;
-            if d.abs() > *m {
-                *qi = li + d.signum() * m;
-                clamped = true;
-            }
-        }
+        // The step is bounded by the time since the previous command, not by a
+        // nominal period: ticks are stamped with the time they sample, so a late
+        // tick followed by a punctual one is a short interval.
+        let clamped = clamp_step(&mut q, &last, &self.max_rate, t - last_t);
         self.clamped += usize::from(clamped);
-        self.last_q = Some(q.clone());
+        self.last = Some((t, q.clone()));
         if status == pb::TrackStatus::Arrived as i32 && !clamped {
             return LiveStep::Arrived(q);
         }
@@ -318,5 +357,37 @@ pub fn tool_orientation(free_yaw: bool, yaw: f64) -> OrientationTarget {
         }
     } else {
         OrientationTarget::Full(sawyer::tool_down(yaw))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_plan_is_sampled_between_its_points() {
+        let plan = vec![(1.0, vec![0.0, 0.0]), (1.01, vec![0.01, -0.02])];
+        assert_eq!(plan_at(&plan, 0.5), vec![0.0, 0.0]);
+        assert_eq!(plan_at(&plan, 2.0), vec![0.01, -0.02]);
+        let mid = plan_at(&plan, 1.0025);
+        assert!((mid[0] - 0.0025).abs() < 1e-12 && (mid[1] + 0.005).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_short_interval_allows_a_short_step() {
+        // a late tick followed by a punctual one: 4 ms apart, not 10
+        let (rate, last) = (vec![1.0, 2.0], vec![0.0, 0.0]);
+        let mut q = vec![0.0095, -0.0019];
+        assert!(clamp_step(&mut q, &last, &rate, 0.004));
+        assert!((q[0] - 0.004).abs() < 1e-15, "{q:?}");
+        assert!((q[1] + 0.0019).abs() < 1e-15, "{q:?}");
+        // a long stall does not license a jump
+        let mut q = vec![1.0, 0.0];
+        assert!(clamp_step(&mut q, &last, &rate, 2.0));
+        assert!((q[0] - MAX_GAP).abs() < 1e-15, "{q:?}");
+        // a step within the bound is kept as it is
+        let mut q = vec![0.009, 0.0];
+        assert!(!clamp_step(&mut q, &last, &rate, 0.01));
+        assert_eq!(q, vec![0.009, 0.0]);
     }
 }
