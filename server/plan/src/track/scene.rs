@@ -15,6 +15,10 @@ use std::collections::HashMap;
 
 /// An obstacle slower than this is static for the path planner, m/s.
 pub(crate) const STATIC_SPEED: f64 = 0.003;
+/// A static obstacle becomes moving only above this speed, m/s: the band
+/// between the two keeps an obstacle near the threshold (or a noisy
+/// estimate of one) from flipping between a detour and a wait every update.
+pub(crate) const MOVING_SPEED: f64 = 2.0 * STATIC_SPEED;
 
 /// An obstacle at its current pose, with its predicted velocity.
 #[derive(Debug, Clone)]
@@ -28,6 +32,8 @@ pub(crate) struct Tracked {
     pub(crate) velocity: V3,
     /// Whether the velocity was estimated (not sent).
     pub(crate) estimated: bool,
+    /// Whether the path planner treats it as static (see [`MOVING_SPEED`]).
+    stationary: bool,
 }
 
 fn v3(p: &[f64]) -> V3 {
@@ -84,12 +90,25 @@ impl Tracked {
             radius,
             velocity,
             estimated,
+            stationary: velocity.norm() < STATIC_SPEED,
         })
+    }
+
+    /// The same, static for the path planner as `was_static` decides: a
+    /// static obstacle stays static up to [`MOVING_SPEED`], a moving one
+    /// moving down to [`STATIC_SPEED`].
+    pub(crate) fn with_history(mut self, was_static: Option<bool>) -> Self {
+        let speed = self.velocity.norm();
+        self.stationary = match was_static {
+            Some(true) => speed < MOVING_SPEED,
+            Some(false) | None => speed < STATIC_SPEED,
+        };
+        self
     }
 
     /// Whether the path planner treats it as static.
     pub(crate) fn is_static(&self) -> bool {
-        self.velocity.norm() < STATIC_SPEED
+        self.stationary
     }
 
     /// Signed clearance (tool surface to obstacle surface) of the tool moving
@@ -174,32 +193,68 @@ pub(crate) fn first_violation(
 #[derive(Debug, Clone, Default)]
 pub(crate) struct VelocityEstimator {
     history: HashMap<String, Vec<(f64, V3)>>,
+    /// Whether each obstacle was static at its last update.
+    was_static: HashMap<String, bool>,
 }
 
 /// Poses older than this are dropped, seconds.
 const HISTORY_S: f64 = 0.1;
 /// The estimate spans at least this much time, seconds.
 const MIN_SPAN_S: f64 = 0.03;
+/// A pose repeated within this long adds no sample, seconds.
+const REPEAT_S: f64 = 0.05;
 
 impl VelocityEstimator {
-    /// Records `o` at time `t` and returns its estimated velocity.
+    /// Records `o` at time `t` and returns its estimated velocity: the
+    /// least-squares slope of its distinct poses over the last
+    /// [`HISTORY_S`], each at the time it was first seen. A pose source
+    /// slower than the updates repeats poses; counting the repeats would
+    /// turn its motion into a staircase whose two-point slopes swing by the
+    /// source's period over the window. A pose unchanged for [`REPEAT_S`]
+    /// is a pose again (the obstacle has stopped).
     pub(crate) fn observe(&mut self, o: &Obstacle, t: f64) -> V3 {
         let h = self.history.entry(o.id.clone()).or_default();
         h.retain(|(tt, _)| *tt >= t - HISTORY_S && *tt < t);
         let p = anchor(o);
-        let v = h
-            .iter()
-            .find(|(tt, _)| t - tt >= MIN_SPAN_S)
-            .or_else(|| h.first())
-            .map(|(tt, q)| (p - q) / (t - tt))
-            .unwrap_or_default();
-        h.push((t, p));
-        v
+        let repeat = h.last().is_some_and(|(tl, q)| *q == p && t - tl < REPEAT_S);
+        if !repeat {
+            h.push((t, p));
+        }
+        let (t0, p0) = h[0];
+        let (t1, p1) = h[h.len() - 1];
+        if t1 - t0 < MIN_SPAN_S {
+            // too short a span for a slope: the two-point difference
+            return if t1 > t0 {
+                (p1 - p0) / (t1 - t0)
+            } else {
+                V3::zeros()
+            };
+        }
+        let n = h.len() as f64;
+        let tm = h.iter().map(|(tt, _)| tt).sum::<f64>() / n;
+        let pm = h.iter().map(|(_, q)| q).sum::<V3>() / n;
+        let (mut num, mut den) = (V3::zeros(), 0.0);
+        for (tt, q) in h.iter() {
+            num += (q - pm) * (tt - tm);
+            den += (tt - tm).powi(2);
+        }
+        num / den
+    }
+
+    /// Whether `id` was static at its last update (`None` when new).
+    pub(crate) fn was_static(&self, id: &str) -> Option<bool> {
+        self.was_static.get(id).copied()
+    }
+
+    /// Remembers whether `id` is static now.
+    pub(crate) fn set_static(&mut self, id: &str, stationary: bool) {
+        self.was_static.insert(id.to_string(), stationary);
     }
 
     /// Forgets obstacles not in `ids`.
     pub(crate) fn keep(&mut self, ids: &[&str]) {
         self.history.retain(|k, _| ids.contains(&k.as_str()));
+        self.was_static.retain(|k, _| ids.contains(&k.as_str()));
     }
 }
 
@@ -260,5 +315,46 @@ mod tests {
             v = e.observe(&disc(0.05 * t, 0.0, 0.01), t);
         }
         assert!((v.x - 0.05).abs() < 1e-9 && v.y.abs() < 1e-12, "{v}");
+    }
+
+    #[test]
+    fn repeated_poses_of_a_slow_source_average_out() {
+        // 100 Hz updates of a 50 Hz pose source moving at 4 mm/s: each pose
+        // arrives twice; the two-point difference over the window swings by
+        // a fifth of the speed, the slope by much less
+        let mut e = VelocityEstimator::default();
+        let (mut lo, mut hi) = (f64::INFINITY, 0.0_f64);
+        for k in 0..200 {
+            let t = k as f64 * 0.01;
+            let seen = (k / 2 * 2) as f64 * 0.01;
+            let v = e.observe(&disc(0.004 * seen, 0.0, 0.01), t).x;
+            if k >= 20 {
+                (lo, hi) = (lo.min(v), hi.max(v));
+            }
+        }
+        assert!(lo > 0.0039 && hi < 0.0041, "{lo} .. {hi}");
+        // a source that stops reads as stopped within the window
+        let mut v = V3::zeros();
+        for k in 0..30 {
+            v = e.observe(&disc(0.008, 0.0, 0.01), 2.0 + k as f64 * 0.01);
+        }
+        assert!(v.norm() < 1e-12, "{v}");
+    }
+
+    #[test]
+    fn the_static_class_holds_inside_the_band() {
+        let at = |speed: f64| {
+            Tracked::new(disc(0.0, 0.0, 0.01), 2, V3::new(speed, 0.0, 0.0), true).unwrap()
+        };
+        let mid = 0.5 * (STATIC_SPEED + MOVING_SPEED);
+        // new obstacles: the plain threshold
+        assert!(!at(mid).with_history(None).is_static());
+        assert!(at(0.5 * STATIC_SPEED).with_history(None).is_static());
+        // inside the band each keeps its class
+        assert!(at(mid).with_history(Some(true)).is_static());
+        assert!(!at(mid).with_history(Some(false)).is_static());
+        // outside it the speed decides
+        assert!(!at(1.1 * MOVING_SPEED).with_history(Some(true)).is_static());
+        assert!(at(0.9 * STATIC_SPEED).with_history(Some(false)).is_static());
     }
 }

@@ -319,7 +319,10 @@ impl Tracker {
                 Some(v) => (v3(&v.velocity), false),
                 None => (estimate, true),
             };
-            out.push(Tracked::new(o.clone(), self.dim, velocity, estimated)?);
+            let tracked = Tracked::new(o.clone(), self.dim, velocity, estimated)?
+                .with_history(self.estimator.was_static(&o.id));
+            self.estimator.set_static(&o.id, tracked.is_static());
+            out.push(tracked);
         }
         self.estimator.keep(&ids.into_iter().collect::<Vec<_>>());
         Ok(out)

@@ -289,3 +289,33 @@ fn bad_updates_are_rejected_by_name() {
             .contains("max_acceleration")
     );
 }
+
+#[test]
+fn a_slow_drift_near_the_static_speed_gets_one_steady_plan() {
+    // a disc on the path drifts across it at 4 mm/s, between the static and
+    // the moving speed, its pose seen at 50 Hz (every other update repeats
+    // it) and no velocity sent: the estimate must not flip it between a
+    // detour (static) and a wait (moving) from one update to the next
+    let v = 0.5 * (super::scene::STATIC_SPEED + super::scene::MOVING_SPEED);
+    let scene = move |t: f64| {
+        let seen = (t / 0.02 + 1e-9).floor() * 0.02;
+        (vec![disc("d", 0.1, -v * seen, 0.01)], vec![])
+    };
+    let r = run(scene, 12.0);
+    assert_eq!(r.answers.last().unwrap().status, TrackStatus::Arrived);
+    let c = clearance_to(&r.executed, |t| scene(t).0, 0.004);
+    assert!(c >= 0.001, "clearance {c}");
+    // a flipping class shows as slowing, stopping and following in turn
+    let changes = r
+        .answers
+        .windows(2)
+        .filter(|w| w[0].status != w[1].status)
+        .count();
+    assert!(changes <= 3, "{changes} changes of status");
+    assert!(r.answers.iter().all(|a| a.status != TrackStatus::Stopping));
+    assert!(r.answers.iter().any(|a| a.replanned_path));
+    for (jump, dv) in &r.splices {
+        assert_eq!(*jump, 0.0);
+        assert!(*dv <= DEFAULT_MAX_ACCELERATION * 0.01 + 1e-12, "{dv}");
+    }
+}
