@@ -15,9 +15,12 @@
 //!    executing, at its position, phase and speed: the position jump is
 //!    zero and the speed changes by at most a·dt per period.
 //! 2. **Prediction.** Each obstacle moves on at its current velocity (sent,
-//!    or estimated from its last poses) over the horizon; the future part
-//!    of a scripted motion is never seen.
-//! 3. **Path.** Obstacles that are static (slower than 3 mm/s) are avoided
+//!    or estimated as the least-squares slope of its distinct poses over the
+//!    last 0.1 s) over the horizon; the future part of a scripted motion is
+//!    never seen.
+//! 3. **Path.** Obstacles that are static (slower than 3 mm/s; one that was
+//!    static stays so up to 6 mm/s, so that an obstacle near the threshold
+//!    is not detoured and waited for by turns) are avoided
 //!    in space with the skill's own adaptive reproduction (Ogenyi, Zhou, Ju,
 //!    Liu, "Adaptive Collision-Free Reaching Skill Learning from
 //!    Demonstration", sec. 4.3-4.4: only the components they affect move).
