@@ -546,8 +546,10 @@ async fn bridge_tracks_the_skill_around_a_moving_marker() {
     // the live phase lasts a few seconds at 100 Hz; on a loaded machine the
     // stream coalesces ticks, but it must keep answering
     assert!(tr["answers"].as_u64().unwrap() > 30, "{tr}");
+    // the ball is detoured (its drift is slower than a moving obstacle's)
+    // or waited for: either way it changed the plan
     assert!(
-        tr["slowed_answers"].as_u64().unwrap() > 0,
+        tr["slowed_answers"].as_u64().unwrap() + tr["replanned_paths"].as_u64().unwrap() > 0,
         "the ball changed nothing: {tr}"
     );
     std::thread::sleep(Duration::from_millis(300));

@@ -44,6 +44,7 @@ struct Shared {
     min_predicted_clearance: f64,
     superseded: u64,
     slowed: usize,
+    replanned: usize,
 }
 
 /// Figures of a tracking run (printed with the report).
@@ -61,6 +62,8 @@ pub struct TrackSummary {
     pub clamped_ticks: usize,
     /// Answers slower than the skill's nominal speed (slowing, waiting or stopping).
     pub slowed_answers: usize,
+    /// Answers whose path was re-planned around the static obstacles.
+    pub replanned_paths: usize,
     /// Smallest clearance to the predicted obstacles over the answers, metres.
     pub min_predicted_clearance: f64,
     /// Obstacles seen on the topic at the end.
@@ -220,6 +223,7 @@ impl Tracking {
                                     && !a.trajectory.is_empty()
                                     && a.status != pb::TrackStatus::Arrived as i32,
                             );
+                            s.replanned += usize::from(a.replanned_path);
                             if !a.trajectory.is_empty() {
                                 s.plan = plan_of(&a);
                             }
@@ -272,6 +276,7 @@ impl Tracking {
             superseded: s.superseded,
             clamped_ticks: self.clamped,
             slowed_answers: s.slowed,
+            replanned_paths: s.replanned,
             min_predicted_clearance: if s.min_predicted_clearance.is_finite() {
                 s.min_predicted_clearance
             } else {
