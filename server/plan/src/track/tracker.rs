@@ -314,13 +314,16 @@ impl Tracker {
                     problem: "duplicate obstacle id in one update".into(),
                 });
             }
+            // compiled (and so validated) before its pose enters the
+            // estimator's history: a rejected update leaves no trace there
+            let mut tracked = Tracked::new(o.clone(), self.dim, V3::zeros(), true)?;
             let estimate = self.estimator.observe(o, u.t);
-            let (velocity, estimated) = match u.velocities.iter().find(|v| v.id == o.id) {
+            (tracked.velocity, tracked.estimated) = match u.velocities.iter().find(|v| v.id == o.id)
+            {
                 Some(v) => (v3(&v.velocity), false),
                 None => (estimate, true),
             };
-            let tracked = Tracked::new(o.clone(), self.dim, velocity, estimated)?
-                .with_history(self.estimator.was_static(&o.id));
+            let tracked = tracked.with_history(self.estimator.was_static(&o.id));
             self.estimator.set_static(&o.id, tracked.is_static());
             out.push(tracked);
         }

@@ -319,3 +319,22 @@ fn a_slow_drift_near_the_static_speed_gets_one_steady_plan() {
         assert!(*dv <= DEFAULT_MAX_ACCELERATION * 0.01 + 1e-12, "{dv}");
     }
 }
+
+#[test]
+fn a_rejected_update_leaves_no_pose_behind() {
+    let (mut tr, _) = Tracker::start(model(), &setup(vec![])).unwrap();
+    let u = |t: f64, x: f64| SceneUpdate {
+        t,
+        obstacles: vec![disc("d", x, 0.05, 0.01)],
+        velocities: vec![],
+        position: None,
+    };
+    tr.update(&u(0.0, 0.1)).unwrap();
+    // beyond the accepted coordinates: rejected by name
+    let e = tr.update(&u(0.02, 50.0)).unwrap_err().to_string();
+    assert!(e.contains("beyond the accepted range"), "{e}");
+    // the disc has not moved: its estimate must not see the rejected pose
+    let a = tr.update(&u(0.03, 0.1)).unwrap();
+    let v = &a.velocities[0].velocity;
+    assert!(v.iter().all(|x| x.abs() < 1e-12), "{v:?}");
+}
