@@ -71,6 +71,20 @@ pub(crate) struct Constraint {
     pub(crate) beta: f64,
 }
 
+impl Constraint {
+    /// The violation β − a · (Σ_t c_t e_{p_t}) at displacements `e`
+    /// (positive when violated; also the dual gradient, see the module docs).
+    fn violation(&self, e: &[V3]) -> f64 {
+        let mut ae = 0.0;
+        for (p, cf) in self.terms {
+            if cf != 0.0 {
+                ae += cf * self.a.dot(&e[p]);
+            }
+        }
+        self.beta - ae
+    }
+}
+
 /// The dual solver for one Hessian, with its reusable workspace: the
 /// columns of G = H⁻¹ are computed once, when a constraint first touches
 /// their waypoint, and kept for every later solve (the convex iterations
@@ -280,13 +294,7 @@ impl DualQp {
         let mut violation = f64::NEG_INFINITY;
         let mut worst = 0;
         for (i, c) in cons.iter().enumerate() {
-            let mut ae = 0.0;
-            for (p, cf) in c.terms {
-                if cf != 0.0 {
-                    ae += cf * c.a.dot(&e[p]);
-                }
-            }
-            let v = c.beta - ae;
+            let v = c.violation(e);
             if v > violation {
                 violation = v;
                 worst = i;
@@ -355,17 +363,10 @@ impl DualQp {
             self.cinv.clear();
         } else {
             self.primal(cons, e);
-            let optimal = cons.iter().enumerate().all(|(i, c)| {
-                in_free[i] || {
-                    let ae: f64 = c
-                        .terms
-                        .iter()
-                        .filter(|t| t.1 != 0.0)
-                        .map(|&(p, cf)| cf * c.a.dot(&e[p]))
-                        .sum();
-                    c.beta - ae <= tol
-                }
-            });
+            let optimal = cons
+                .iter()
+                .enumerate()
+                .all(|(i, c)| in_free[i] || c.violation(e) <= tol);
             if optimal {
                 return (iterations, true);
             }
@@ -376,15 +377,7 @@ impl DualQp {
             // current primal e = G Aᵀ y (one band solve instead of rows of M)
             self.primal(cons, e);
             self.w.clear();
-            self.w.extend(cons.iter().map(|c| {
-                let mut ae = 0.0;
-                for (p, cf) in c.terms {
-                    if cf != 0.0 {
-                        ae += cf * c.a.dot(&e[p]);
-                    }
-                }
-                c.beta - ae
-            }));
+            self.w.extend(cons.iter().map(|c| c.violation(e)));
             // the most violated constraint, and with it (a batch) further
             // violated ones nearly decoupled from it and from each other
             self.batch.clear();
