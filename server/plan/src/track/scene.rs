@@ -94,16 +94,16 @@ impl Tracked {
         })
     }
 
-    /// The same, static for the path planner as `was_static` decides: a
+    /// Sets whether the path planner treats it as static, given whether it
+    /// was static at its last update (`None`: new) and its velocity now: a
     /// static obstacle stays static up to [`MOVING_SPEED`], a moving one
     /// moving down to [`STATIC_SPEED`].
-    pub(crate) fn with_history(mut self, was_static: Option<bool>) -> Self {
+    pub(crate) fn classify(&mut self, was_static: Option<bool>) {
         let speed = self.velocity.norm();
         self.stationary = match was_static {
             Some(true) => speed < MOVING_SPEED,
             Some(false) | None => speed < STATIC_SPEED,
         };
-        self
     }
 
     /// Whether the path planner treats it as static.
@@ -343,18 +343,21 @@ mod tests {
 
     #[test]
     fn the_static_class_holds_inside_the_band() {
-        let at = |speed: f64| {
-            Tracked::new(disc(0.0, 0.0, 0.01), 2, V3::new(speed, 0.0, 0.0), true).unwrap()
+        let at = |speed: f64| Tracked::new(disc(0.0, 0.0, 0.01), 2, V3::new(speed, 0.0, 0.0), true);
+        let class = |speed: f64, was: Option<bool>| {
+            let mut t = at(speed).unwrap();
+            t.classify(was);
+            t.is_static()
         };
         let mid = 0.5 * (STATIC_SPEED + MOVING_SPEED);
         // new obstacles: the plain threshold
-        assert!(!at(mid).with_history(None).is_static());
-        assert!(at(0.5 * STATIC_SPEED).with_history(None).is_static());
+        assert!(!class(mid, None));
+        assert!(class(0.5 * STATIC_SPEED, None));
         // inside the band each keeps its class
-        assert!(at(mid).with_history(Some(true)).is_static());
-        assert!(!at(mid).with_history(Some(false)).is_static());
+        assert!(class(mid, Some(true)));
+        assert!(!class(mid, Some(false)));
         // outside it the speed decides
-        assert!(!at(1.1 * MOVING_SPEED).with_history(Some(true)).is_static());
-        assert!(at(0.9 * STATIC_SPEED).with_history(Some(false)).is_static());
+        assert!(!class(1.1 * MOVING_SPEED, Some(true)));
+        assert!(class(0.9 * STATIC_SPEED, Some(false)));
     }
 }

@@ -306,6 +306,8 @@ impl Tracker {
                 ));
             }
         }
+        // every obstacle is compiled (and so validated) before any pose
+        // enters the estimator's history: a rejected update leaves no trace
         let mut out = Vec::with_capacity(u.obstacles.len());
         for o in &u.obstacles {
             if !ids.insert(o.id.as_str()) {
@@ -314,18 +316,17 @@ impl Tracker {
                     problem: "duplicate obstacle id in one update".into(),
                 });
             }
-            // compiled (and so validated) before its pose enters the
-            // estimator's history: a rejected update leaves no trace there
-            let mut tracked = Tracked::new(o.clone(), self.dim, V3::zeros(), true)?;
+            out.push(Tracked::new(o.clone(), self.dim, V3::zeros(), true)?);
+        }
+        for (t, o) in out.iter_mut().zip(&u.obstacles) {
+            let id = o.id.as_str();
             let estimate = self.estimator.observe(o, u.t);
-            (tracked.velocity, tracked.estimated) = match u.velocities.iter().find(|v| v.id == o.id)
-            {
+            (t.velocity, t.estimated) = match u.velocities.iter().find(|v| v.id == id) {
                 Some(v) => (v3(&v.velocity), false),
                 None => (estimate, true),
             };
-            let tracked = tracked.with_history(self.estimator.was_static(&o.id));
-            self.estimator.set_static(&o.id, tracked.is_static());
-            out.push(tracked);
+            t.classify(self.estimator.was_static(id));
+            self.estimator.set_static(id, t.is_static());
         }
         self.estimator.keep(&ids.into_iter().collect::<Vec<_>>());
         Ok(out)

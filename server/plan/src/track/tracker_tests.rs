@@ -337,4 +337,11 @@ fn a_rejected_update_leaves_no_pose_behind() {
     let a = tr.update(&u(0.03, 0.1)).unwrap();
     let v = &a.velocities[0].velocity;
     assert!(v.iter().all(|x| x.abs() < 1e-12), "{v:?}");
+    // nor a valid obstacle's pose beside the bad one in a rejected update
+    let mut bad = u(0.05, 0.15);
+    bad.obstacles.push(disc("e", 50.0, 0.0, 0.01));
+    assert!(tr.update(&bad).is_err());
+    let a = tr.update(&u(0.06, 0.1)).unwrap();
+    let v = &a.velocities[0].velocity;
+    assert!(v.iter().all(|x| x.abs() < 1e-12), "{v:?}");
 }
