@@ -192,9 +192,16 @@ pub(crate) fn first_violation(
 /// point), for clients that send poses only.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct VelocityEstimator {
-    history: HashMap<String, Vec<(f64, V3)>>,
-    /// Whether each obstacle was static at its last update.
-    was_static: HashMap<String, bool>,
+    history: HashMap<String, Seen>,
+}
+
+/// What the estimator keeps of one obstacle.
+#[derive(Debug, Clone, Default)]
+struct Seen {
+    /// Distinct poses (anchor points) with the time each was first seen.
+    poses: Vec<(f64, V3)>,
+    /// Whether it was static at its last update (`None` before the first).
+    was_static: Option<bool>,
 }
 
 /// Poses older than this are dropped, seconds.
@@ -213,7 +220,7 @@ impl VelocityEstimator {
     /// source's period over the window. A pose unchanged for [`REPEAT_S`]
     /// is a pose again (the obstacle has stopped).
     pub(crate) fn observe(&mut self, o: &Obstacle, t: f64) -> V3 {
-        let h = self.history.entry(o.id.clone()).or_default();
+        let h = &mut self.history.entry(o.id.clone()).or_default().poses;
         h.retain(|(tt, _)| *tt >= t - HISTORY_S && *tt < t);
         let p = anchor(o);
         let repeat = h.last().is_some_and(|(tl, q)| *q == p && t - tl < REPEAT_S);
@@ -241,20 +248,17 @@ impl VelocityEstimator {
         num / den
     }
 
-    /// Whether `id` was static at its last update (`None` when new).
-    pub(crate) fn was_static(&self, id: &str) -> Option<bool> {
-        self.was_static.get(id).copied()
-    }
-
-    /// Remembers whether `id` is static now.
-    pub(crate) fn set_static(&mut self, id: &str, stationary: bool) {
-        self.was_static.insert(id.to_string(), stationary);
+    /// Classifies `t` (obstacle `id`) as static or moving from its class at
+    /// the last update ([`Tracked::classify`]) and remembers the class.
+    pub(crate) fn classify(&mut self, id: &str, t: &mut Tracked) {
+        let seen = self.history.entry(id.to_string()).or_default();
+        t.classify(seen.was_static);
+        seen.was_static = Some(t.is_static());
     }
 
     /// Forgets obstacles not in `ids`.
     pub(crate) fn keep(&mut self, ids: &[&str]) {
         self.history.retain(|k, _| ids.contains(&k.as_str()));
-        self.was_static.retain(|k, _| ids.contains(&k.as_str()));
     }
 }
 

@@ -325,8 +325,7 @@ impl Tracker {
                 Some(v) => (v3(&v.velocity), false),
                 None => (estimate, true),
             };
-            t.classify(self.estimator.was_static(id));
-            self.estimator.set_static(id, t.is_static());
+            self.estimator.classify(id, t);
         }
         self.estimator.keep(&ids.into_iter().collect::<Vec<_>>());
         Ok(out)
