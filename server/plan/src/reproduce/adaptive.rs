@@ -288,7 +288,7 @@ fn adjust(p: &Prepared, grouping: bool) -> Adjusted {
         let cand: Vec<usize> = (0..k)
             .filter(|&i| {
                 o.geom.signed_ellipse(o.obstacle, &ell[i]) - ctx.r <= tu.d_th
-                    || (0..n).map(|j| t[j] * h[j][i]).sum::<f64>() / tsum > 0.05
+                    || (0..n).map(|j| t[j] * h.row(j)[i]).sum::<f64>() / tsum > 0.05
             })
             .collect();
         let m = cand.len();
@@ -301,10 +301,11 @@ fn adjust(p: &Prepared, grouping: bool) -> Adjusted {
             if t[j] <= 0.0 {
                 continue;
             }
+            let hj = h.row(j);
             for (u, &iu) in cand.iter().enumerate() {
-                atb[u] += h[j][iu] * t[j];
+                atb[u] += hj[iu] * t[j];
                 for (v, &iv) in cand.iter().enumerate() {
-                    ata[(u, v)] += h[j][iu] * h[j][iv];
+                    ata[(u, v)] += hj[iu] * hj[iv];
                 }
             }
         }
@@ -335,7 +336,7 @@ fn adjust(p: &Prepared, grouping: bool) -> Adjusted {
             a[i] = sol[u].clamp(0.0, 2.0 * tmax);
         }
         for j in 0..n {
-            field[j] = (0..k).map(|i| h[j][i] * a[i]).sum();
+            field[j] = h.row(j).iter().zip(&a).map(|(h, a)| h * a).sum();
         }
         // scale so that the moved reference reaches every lift
         let raise = (0..n)

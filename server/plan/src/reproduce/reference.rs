@@ -20,10 +20,26 @@ pub(crate) fn blend_weights(s: f64, end_blend: f64) -> (f64, f64) {
     (1.0 - smooth(s / eb), smooth((s - (1.0 - eb)) / eb))
 }
 
+/// Responsibilities h_i(s_j) of the components at the phases of a grid
+/// (Eq. 9 on the time marginal), one row of K weights per phase, in one
+/// buffer.
+pub(crate) struct Responsibilities {
+    k: usize,
+    h: Vec<f64>,
+}
+
+impl Responsibilities {
+    /// The K weights at phase j (they sum to 1).
+    pub(crate) fn row(&self, j: usize) -> &[f64] {
+        &self.h[j * self.k..(j + 1) * self.k]
+    }
+}
+
 /// Responsibilities h_i(s) of each component for phase s (Eq. 9 on the time
 /// marginal): row j holds the K weights at phase j.
-pub(crate) fn phase_responsibilities(gmm: &Gmm, phases: &[f64]) -> Vec<Vec<f64>> {
+pub(crate) fn phase_responsibilities(gmm: &Gmm, phases: &[f64]) -> Responsibilities {
     let comps = gmm.components();
+    let k = comps.len();
     let pre: Vec<(f64, f64, f64)> = comps
         .iter()
         .map(|c| {
@@ -35,19 +51,21 @@ pub(crate) fn phase_responsibilities(gmm: &Gmm, phases: &[f64]) -> Vec<Vec<f64>>
             )
         })
         .collect();
-    phases
-        .iter()
-        .map(|&s| {
-            let l: Vec<f64> = pre
-                .iter()
-                .map(|&(lw, m, v)| lw - 0.5 * (s - m) * (s - m) / v)
-                .collect();
-            let mx = l.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-            let e: Vec<f64> = l.iter().map(|x| (x - mx).exp()).collect();
-            let z: f64 = e.iter().sum();
-            e.into_iter().map(|x| x / z).collect()
-        })
-        .collect()
+    let mut h = vec![0.0; phases.len() * k];
+    for (&s, row) in phases.iter().zip(h.chunks_exact_mut(k.max(1))) {
+        for (l, &(lw, m, v)) in row.iter_mut().zip(&pre) {
+            *l = lw - 0.5 * (s - m) * (s - m) / v;
+        }
+        let mx = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        for x in row.iter_mut() {
+            *x = (*x - mx).exp();
+        }
+        let z: f64 = row.iter().sum();
+        for x in row.iter_mut() {
+            *x /= z;
+        }
+    }
+    Responsibilities { k, h }
 }
 
 /// Largest vertex turn and total turning (radians) of the chords
@@ -136,8 +154,10 @@ pub(crate) fn reference_path(
     goal: &V3,
     tuning: &Tuning,
 ) -> (Vec<V3>, Vec<V3>) {
-    let cond = gmm.regress_phase(phases);
-    let raw: Vec<V3> = cond.iter().map(|c| v3(c.mean.as_slice())).collect();
+    let (mut means, mut covs) = (Vec::new(), Vec::new());
+    gmm.regress_phase_into(phases, &mut means, &mut covs);
+    let q = gmm.dim() - 1;
+    let raw: Vec<V3> = means.chunks_exact(q).map(v3).collect();
     let n = raw.len();
     let ds = start - raw[0];
     let dg = goal - raw[n - 1];

@@ -3,7 +3,7 @@
 //! the unadjusted reference, the phase responsibilities and the component
 //! ellipses), handed to every method and to the verification as [`Prepared`].
 
-use super::reference::{phase_responsibilities, reference_path};
+use super::reference::{Responsibilities, phase_responsibilities, reference_path};
 use super::request::{ReproduceParams, Tuning, validate_params};
 use crate::ellipse::{Ellipse, component_ellipses};
 use crate::geometry::{Geometry, V3};
@@ -67,8 +67,9 @@ pub(crate) struct Prepared<'a> {
     pub(crate) start: V3,
     pub(crate) goal: V3,
     pub(crate) reference: Vec<V3>,
-    /// h[j][i]: responsibility of component i at phase j (Eq. 9 on the time marginal).
-    pub(crate) h: Vec<Vec<f64>>,
+    /// Row j: the responsibilities of the components at phase j (Eq. 9 on
+    /// the time marginal).
+    pub(crate) h: Responsibilities,
     /// Component ellipses at the request's confidence.
     pub(crate) ellipses: Vec<Ellipse>,
     /// The model's components.
