@@ -801,15 +801,7 @@ fn clearances_to_pb(c: &[lfd_plan::ObstacleClearance]) -> Vec<pb::ObstacleCleara
 /// One Track answer to the wire.
 pub fn track_reply_to_pb(r: engine::TrackReply) -> pb::TrackResponse {
     let mut a = r.answer;
-    let trajectory = std::mem::take(&mut a.trajectory)
-        .into_iter()
-        .map(|p| pb::Waypoint {
-            t: p.t,
-            position: p.position,
-            velocity: p.velocity,
-            acceleration: p.acceleration,
-        })
-        .collect();
+    let trajectory = waypoints(std::mem::take(&mut a.trajectory));
     let v = &a.verification;
     pb::TrackResponse {
         sequence: r.sequence,

@@ -46,7 +46,7 @@ mod tracker;
 pub use coalesce::Coalescer;
 pub use tracker::Tracker;
 
-use crate::{ObstacleClearance, ReproduceParams, Verification};
+use crate::{ObstacleClearance, ReproduceParams, Verification, Waypoint};
 use serde::{Deserialize, Serialize};
 
 /// Limits of the motion the tracker plans.
@@ -133,26 +133,16 @@ pub enum TrackStatus {
     Arrived,
 }
 
-/// A sample of a plan.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct PlanPoint {
-    /// Execution clock, seconds.
-    pub t: f64,
-    /// Position, metres.
-    pub position: Vec<f64>,
-    /// Velocity (central difference), m/s.
-    pub velocity: Vec<f64>,
-    /// Acceleration (second difference), m/s².
-    pub acceleration: Vec<f64>,
-}
-
 /// The answer to an update (or to the opening).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrackAnswer {
     /// Time of the first point: the plan replaces the previous one from here.
     pub splice_t: f64,
-    /// The remaining trajectory, every control period.
-    pub trajectory: Vec<PlanPoint>,
+    /// The remaining trajectory, every control period, in the static
+    /// answer's waypoint form: `t` on the execution clock, the velocity by
+    /// central and the acceleration by second differences, both always
+    /// filled.
+    pub trajectory: Vec<Waypoint>,
     /// What the robot is asked to do.
     pub status: TrackStatus,
     /// Multiple of the nominal speed chosen.

@@ -471,7 +471,7 @@ impl Tracker {
                 };
                 let b = if k + 1 < n { plan[k + 1].p } else { p };
                 let a = a.unwrap_or(p);
-                PlanPoint {
+                Waypoint {
                     t: plan[k].t,
                     position: cut(p),
                     velocity: cut((b - a) / (2.0 * dt)),

@@ -60,7 +60,7 @@ struct Run {
     splices: Vec<(f64, f64)>,
 }
 
-fn at(plan: &[PlanPoint], t: f64) -> Option<&PlanPoint> {
+fn at(plan: &[Waypoint], t: f64) -> Option<&Waypoint> {
     plan.iter().find(|p| (p.t - t).abs() < 1e-9)
 }
 
