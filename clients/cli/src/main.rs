@@ -247,10 +247,10 @@ fn parse_point(s: &str) -> std::result::Result<Vec<f64>, String> {
 struct ReproduceArgs {
     /// Skill id (or `skill@alias`).
     name: String,
-    /// Start x,y[,z] (default: mean start of the demonstrations).
+    /// Start x,y or x,y,z (default: mean start of the demonstrations).
     #[arg(long, value_parser = parse_point, allow_hyphen_values = true)]
     start: Option<Vec<f64>>,
-    /// Goal x,y[,z] (default: mean goal of the demonstrations).
+    /// Goal x,y or x,y,z (default: mean goal of the demonstrations).
     #[arg(long, value_parser = parse_point, allow_hyphen_values = true)]
     goal: Option<Vec<f64>>,
     /// JSON file `{"obstacles": [...]}` in the scenario format.

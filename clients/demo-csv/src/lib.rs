@@ -26,7 +26,7 @@ pub struct DemoFile {
     pub id: String,
     /// Space of `values`.
     pub space: Space,
-    /// Column names of `values` (x,y[,z] or the joint names).
+    /// Column names of `values` (x,y or x,y,z, or the joint names).
     pub columns: Vec<String>,
     /// Timestamps, seconds.
     pub times: Vec<f64>,

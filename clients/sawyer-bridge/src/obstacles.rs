@@ -30,7 +30,8 @@ fn parse(file: &str, text: &str, dim: usize) -> Result<Vec<Obstacle>, lfd_scenar
     Ok(parse_with_heights(file, text, dim)?.0)
 }
 
-/// [`parse`] with each obstacle's `height` (None when absent).
+/// Parses an obstacles document (object or bare array) for dimension
+/// `dim`, with each obstacle's `height` (None when absent).
 pub fn parse_with_heights(
     file: &str,
     text: &str,

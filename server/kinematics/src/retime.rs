@@ -343,7 +343,7 @@ fn speed_profile(
 }
 
 /// Times the joint path `q` (at least 2 points): `nominal[k]` is the skill's
-/// duration of segment k (q[k] → q[k+1]); a duration ≤ 0 (no skill timing)
+/// duration of segment k (`q[k]` → `q[k+1]`); a duration ≤ 0 (no skill timing)
 /// means "as fast as the limits allow". Returns the spline knots (the input
 /// points plus two inserted ones) with times, velocities and accelerations.
 pub fn retime(

@@ -52,7 +52,7 @@ fn respond(
 }
 
 /// Serves `metrics` on `listener` until `shutdown` completes (the accept
-/// loop is the inspector's, [`crate::http::serve_http1`]).
+/// loop is the inspector's, `http::serve_http1`).
 pub async fn serve(
     listener: TcpListener,
     metrics: Arc<Metrics>,

@@ -2,7 +2,7 @@
 //!
 //! # Layout (schema version 2)
 //!
-//! Five redb tables in one file, laid out as the [`layout`](crate::layout)
+//! Five redb tables in one file, laid out as the `layout`
 //! module describes:
 //! - `meta`: `"schema_version"` -> [`crate::SCHEMA_VERSION`], `"blob_bytes"` ->
 //!   the bytes of all blobs;

@@ -187,7 +187,7 @@ pub enum StoreError {
 /// an older version when they open it, and refuse data of a newer one.
 ///
 /// - 1: every revision one JSON record with its demonstrations and model.
-/// - 2: rows and content-addressed blobs ([`layout`](crate::layout) module).
+/// - 2: rows and content-addressed blobs (the `layout` module).
 pub const SCHEMA_VERSION: u32 = 2;
 
 /// The cheap-to-read head of a skill: what the latest revision is, without its

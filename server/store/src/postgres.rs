@@ -6,7 +6,7 @@
 //!
 //! # Schema (version 2)
 //!
-//! Laid out as the [`layout`](crate::layout) module describes:
+//! Laid out as the `layout` module describes:
 //!
 //! ```sql
 //! lfd_skills(id TEXT COLLATE "C" PRIMARY KEY, latest_revision BIGINT, etag TEXT,

@@ -126,7 +126,7 @@ impl BandCholesky {
     }
 
     /// Columns `ps` of G = H⁻¹ (at most [`LANES`]), interleaved into `out`:
-    /// G[i, ps[c]] lands at `out[i * LANES + c]`. Unused lanes hold zeros.
+    /// `G[i, ps[c]]` lands at `out[i * LANES + c]`. Unused lanes hold zeros.
     pub(crate) fn unit_columns(&self, ps: &[usize], out: &mut Vec<f64>) {
         debug_assert!(!ps.is_empty() && ps.len() <= LANES);
         let n = self.unit.len();

@@ -2,12 +2,12 @@
 //!
 //! The pipeline of [`reproduce`], one idea per file:
 //!
-//! 1. **Request** ([`request`]): [`ReproduceParams`], [`Method`], the
+//! 1. **Request** (`request`): [`ReproduceParams`], [`Method`], the
 //!    planner constants [`Tuning`] and their validation.
-//! 2. **Scene preparation** ([`scene`]): obstacles compiled to exact
+//! 2. **Scene preparation** (`scene`): obstacles compiled to exact
 //!    geometry, the phase grid, start and goal, the reference and the
 //!    component data, built once in `prepare` for every caller.
-//! 3. **Reference** ([`reference`]): the GMR mean x̂(s) (Eq. 5-7) at `steps`
+//! 3. **Reference** (`reference`): the GMR mean x̂(s) (Eq. 5-7) at `steps`
 //!    evenly spaced phases s ∈ [0, 1] (t = s · duration). A new start or goal
 //!    is absorbed near the ends only:
 //!    x_ref(s) = x̂(s) + w₀(s)(start − x̂(0)) + w₁(s)(goal − x̂(1)),
@@ -18,9 +18,9 @@
 //!    is the "unadjusted reference" every deviation is measured against, and
 //!    the answer of [`Method::None`].
 //! 4. **Avoidance**, by [`Method`] (see there for the maths): the adaptive
-//!    method ([`adaptive`]) or a baseline ([`baselines`]: classic APF and
+//!    method (`adaptive`) or a baseline (`baselines`: classic APF and
 //!    the paper's Eq. 27 taken literally).
-//! 5. **Verification** of the answer ([`verify`], [`Verification`]): the tool
+//! 5. **Verification** of the answer (`verify`, [`Verification`]): the tool
 //!    (a disc or ball of `tool_radius`) is swept along every segment of the
 //!    piecewise linear path and its surface-to-surface clearance to every
 //!    obstacle is computed exactly (capsule of the segment vs obstacle with
@@ -28,7 +28,7 @@
 //!    slack) and the goal reached. A colliding path is never reported as a
 //!    success.
 //!
-//! The answer types are in [`answer`].
+//! The answer types are in `answer`.
 #![allow(clippy::needless_range_loop)] // index-heavy numerics read clearer with indices
 
 mod adaptive;

@@ -4,7 +4,7 @@
 //! Primal: minimise ½ Σ_axes eₐᵀ H eₐ subject to linear constraints
 //! aᵢ · (Σ_t c_t e_{p_t}) ≥ βᵢ, where e_j ∈ ℝ^dim is the displacement of
 //! waypoint j, H = W + λ DᵀD is the same symmetric positive definite band
-//! matrix for every axis (half-bandwidth [`BAND`]) and each constraint
+//! matrix for every axis (half-bandwidth [`BAND`](super::band::BAND)) and each constraint
 //! touches one or two waypoints (a point, or a point between two).
 //!
 //! Dual: with G = H⁻¹ the primal optimum is e = G Aᵀ y for the dual

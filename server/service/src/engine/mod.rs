@@ -10,7 +10,7 @@
 //! - Trained models are cached by (skill, creation time, revision); a
 //!   Reproduce costs one cheap head lookup plus the planning itself.
 //!
-//! Files: [`types`] (requests and answers), [`cancel`] (cancellation),
+//! Files: [`types`] (requests and answers), `cancel` (cancellation),
 //! `skills` (create, read, list, delete, rollback, aliases), `upload`,
 //! `demos` (listing with outlier flags, removal by id),
 //! `train`, `reproduce` (with the model cache), `track` (re-planning over a
