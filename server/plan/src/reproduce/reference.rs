@@ -200,6 +200,40 @@ mod tests {
         window_turn(raw, &w, d, 0..raw.len() - 1).0
     }
 
+    /// Rows of the flat buffer against the learning crate's GMR weights
+    /// (its own implementation of Eq. 9 on the phase marginal).
+    #[test]
+    fn the_responsibilities_are_the_gmr_weights_row_by_row() {
+        use lfd_learn::{Component, Gmm};
+        use nalgebra::{DMatrix, DVector};
+        let comps = (0..5)
+            .map(|i| {
+                let f = i as f64;
+                Component {
+                    weight: 0.1 + 0.05 * f,
+                    mean: DVector::from_vec(vec![0.2 * f, 0.01 * f, -0.02 * f]),
+                    covariance: DMatrix::from_diagonal(&DVector::from_vec(vec![
+                        0.004 + 0.002 * f,
+                        1e-4,
+                        2e-4,
+                    ])),
+                }
+            })
+            .collect();
+        let gmm = Gmm::new(comps).unwrap();
+        let phases: Vec<f64> = (0..37).map(|j| j as f64 / 36.0).collect();
+        let h = super::phase_responsibilities(&gmm, &phases);
+        let want = gmm.phase_responsibilities(&phases);
+        for (j, w) in want.iter().enumerate() {
+            let row = h.row(j);
+            assert_eq!(row.len(), 5);
+            assert!((row.iter().sum::<f64>() - 1.0).abs() < 1e-12, "row {j}");
+            for (a, b) in row.iter().zip(w) {
+                assert!((a - b).abs() < 1e-12, "phase {j}: {row:?} vs {w:?}");
+            }
+        }
+    }
+
     #[test]
     fn a_near_goal_keeps_the_shortest_window() {
         let (phases, raw) = line(200);
