@@ -20,6 +20,7 @@
 //!   extra `empty_rpc` figure is the floor: `grpc.health.v1.Health/Check`
 //!   latency on one connection.
 use crate::inproc::InProcServer;
+use crate::moving::Pace;
 use crate::ui::Ui;
 use crate::{MethodArg, rpc, scen};
 use anyhow::{Context, Result};
@@ -35,9 +36,10 @@ pub struct BenchArgs {
     /// Scenario file (default: the `--moving` one).
     #[arg(long, required_unless_present_any = ["moving", "store_scale"])]
     pub scenario: Option<PathBuf>,
-    /// Also run a moving scenario's closed loop (100 Hz scene updates over
-    /// the `Track` stream of an in-process server) and report the replan
-    /// latency.
+    /// Also run a moving scenario's closed loop (scene updates every 10 ms
+    /// of wall time over the `Track` stream of an in-process server, then
+    /// once more with each update sent as soon as the last is answered) and
+    /// report the replan latency.
     #[arg(long, value_name = "FILE")]
     pub moving: Option<PathBuf>,
     /// Repeats of the fit, GMR and reproduce measurements.
@@ -231,16 +233,31 @@ pub async fn run(a: &BenchArgs, ui: &Ui) -> Result<Value> {
         out["empty_rpc"] = empty;
     }
     if let Some(msc) = &moving {
-        out["moving"] = bench_moving(msc, ui).await?;
+        let mut m = bench_moving(msc, ui, Pace::RealTime).await?;
+        let asap = bench_moving(msc, ui, Pace::Asap).await?;
+        m["back_to_back"] = json!({
+            "p50_s": asap["p50_s"],
+            "p99_s": asap["p99_s"],
+            "server_p50_s": asap["server_p50_s"],
+            "server_p99_s": asap["server_p99_s"],
+            "updates": asap["updates"],
+            "loop_s": asap["loop_s"],
+        });
+        out["moving"] = m;
     }
     out["scenario"] = json!(sc.name);
     Ok(out)
 }
 
 /// The closed loop of a moving scenario against an in-process server: the
-/// round-trip latency of every scene update (update sent → new plan in).
-async fn bench_moving(sc: &crate::scen::Scenario, ui: &Ui) -> Result<Value> {
-    ui.line(format!("bench: closed loop of {}", sc.name));
+/// round-trip latency of every scene update (update sent → new plan in),
+/// with the updates sent at `pace`.
+async fn bench_moving(sc: &crate::scen::Scenario, ui: &Ui, pace: Pace) -> Result<Value> {
+    let how = match pace {
+        Pace::RealTime => "updates every 10 ms of wall time",
+        Pace::Asap => "each update as soon as the last is answered",
+    };
+    ui.line(format!("bench: closed loop of {}, {how}", sc.name));
     let srv = InProcServer::start().await?;
     let run = async {
         let mut client = rpc::connect(&srv.url).await?;
@@ -248,7 +265,7 @@ async fn bench_moving(sc: &crate::scen::Scenario, ui: &Ui) -> Result<Value> {
             json: true,
             tty: false,
         };
-        scen::run_via_rpc(&mut client, &quiet, sc, MethodArg::Adaptive, true).await
+        scen::run_via_rpc(&mut client, &quiet, sc, MethodArg::Adaptive, true, pace).await
     }
     .await;
     srv.shutdown().await;
@@ -262,6 +279,7 @@ async fn bench_moving(sc: &crate::scen::Scenario, ui: &Ui) -> Result<Value> {
         "p50_s": pct(&cl.latencies, 0.5),
         "p99_s": pct(&cl.latencies, 0.99),
         "updates": cl.latencies.len(),
+        "loop_s": cl.loop_s,
         "server_p50_s": pct(&cl.server_latencies, 0.5),
         "server_p99_s": pct(&cl.server_latencies, 0.99),
         "arrived": cl.arrived,
@@ -521,7 +539,7 @@ pub fn table(v: &Value) -> String {
     if v.get("moving").is_some() {
         let m = &v["moving"];
         s.push_str(&format!(
-            "| closed loop of {}: {} updates, replan p50 / p99 (server share) | {} / {} ({} / {}) |\n",
+            "| closed loop of {}: {} updates at 100 Hz, replan p50 / p99 (server share) | {} / {} ({} / {}) |\n",
             m["scenario"].as_str().unwrap_or("?"),
             m["updates"],
             fmt_s(&m["p50_s"]),
@@ -529,6 +547,16 @@ pub fn table(v: &Value) -> String {
             fmt_s(&m["server_p50_s"]),
             fmt_s(&m["server_p99_s"]),
         ));
+        let b = &m["back_to_back"];
+        if b.is_object() {
+            s.push_str(&format!(
+                "| the same, each update sent when the last is answered: replan p50 / p99 (server share) | {} / {} ({} / {}) |\n",
+                fmt_s(&b["p50_s"]),
+                fmt_s(&b["p99_s"]),
+                fmt_s(&b["server_p50_s"]),
+                fmt_s(&b["server_p99_s"]),
+            ));
+        }
     }
     s
 }

@@ -27,6 +27,7 @@ use clap::{Args, CommandFactory, Parser, Subcommand, ValueEnum};
 use convert::{reproduction_json, response_to_domain, short_name, skill_json};
 use exit::Exit;
 use lfd_proto::v1 as pb;
+use moving::Pace;
 use serde_json::json;
 use std::path::PathBuf;
 use ui::Ui;
@@ -660,12 +661,13 @@ async fn run(cli: Cli) -> Result<Exit> {
             let run = match &server {
                 Some(u) => {
                     let mut client = rpc::connect(u).await?;
-                    scen::run_via_rpc(&mut client, &ui, &sc, method, !keep).await?
+                    scen::run_via_rpc(&mut client, &ui, &sc, method, !keep, Pace::Asap).await?
                 }
                 None => {
                     let srv = inproc::InProcServer::start().await?;
                     let mut client = rpc::connect(&srv.url).await?;
-                    let out = scen::run_via_rpc(&mut client, &ui, &sc, method, false).await;
+                    let out =
+                        scen::run_via_rpc(&mut client, &ui, &sc, method, false, Pace::Asap).await;
                     srv.shutdown().await;
                     out?
                 }
@@ -723,7 +725,8 @@ async fn run(cli: Cli) -> Result<Exit> {
                 let sc = scen::load(f)?;
                 let srv = inproc::InProcServer::start().await?;
                 let mut client = rpc::connect(&srv.url).await?;
-                let out = scen::run_via_rpc(&mut client, &ui, &sc, a.method, false).await;
+                let out =
+                    scen::run_via_rpc(&mut client, &ui, &sc, a.method, false, Pace::Asap).await;
                 srv.shutdown().await;
                 plot::Figure::of_run(&sc, &out?, a.confidence)
             } else {

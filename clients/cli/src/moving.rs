@@ -33,6 +33,18 @@ pub const SPEED_FACTOR: f64 = 1.9;
 /// The loop gives up at this multiple of the demonstrated duration.
 pub const TIME_LIMIT_FACTOR: f64 = 3.0;
 
+/// When the scene updates of a closed loop are sent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Pace {
+    /// Each as soon as the previous one is answered: the run takes only as
+    /// long as the planning and the round trips (`scenario run`).
+    Asap,
+    /// On the wall clock, one every control period from the plan at t = 0,
+    /// as a robot's controller sends them (`bench --moving`): the round
+    /// trip then includes waking the threads that were idle in between.
+    RealTime,
+}
+
 /// What a closed-loop run did.
 #[derive(Debug, Clone)]
 pub struct ClosedLoop {
@@ -56,6 +68,8 @@ pub struct ClosedLoop {
     pub statuses: [usize; 4],
     /// Answers whose path was recomputed (a static obstacle appeared, left or moved).
     pub replanned_paths: usize,
+    /// Wall time from the plan at t = 0 to the end of the loop, seconds.
+    pub loop_s: f64,
 }
 
 /// The position a plan commands at time `t` (one waypoint per control
@@ -102,7 +116,13 @@ fn update(sc: &Scenario, t: f64, position: Vec<f64>) -> pb::TrackRequest {
 }
 
 /// Runs the closed loop of `sc` on the trained skill `name`.
-pub async fn run(client: &mut Client, ui: &Ui, sc: &Scenario, name: &str) -> Result<ClosedLoop> {
+pub async fn run(
+    client: &mut Client,
+    ui: &Ui,
+    sc: &Scenario,
+    name: &str,
+    pace: Pace,
+) -> Result<ClosedLoop> {
     let (obstacles, velocities) = obstacles_pb(sc, 0.0);
     let open = pb::TrackRequest {
         request: Some(pb::track_request::Request::Open(pb::TrackOpen {
@@ -161,9 +181,11 @@ pub async fn run(client: &mut Client, ui: &Ui, sc: &Scenario, name: &str) -> Res
         stopped: false,
         statuses: [0; 4],
         replanned_paths: 0,
+        loop_s: 0.0,
     };
     let mut plan = first_plan;
     let mut k = 0u64;
+    let clock = tokio::time::Instant::now();
     loop {
         k += 1;
         let t = k as f64 * CONTROL_PERIOD;
@@ -172,6 +194,9 @@ pub async fn run(client: &mut Client, ui: &Ui, sc: &Scenario, name: &str) -> Res
         if t > limit + 1e-9 {
             run.stopped = true;
             break;
+        }
+        if pace == Pace::RealTime {
+            tokio::time::sleep_until(clock + std::time::Duration::from_secs_f64(t)).await;
         }
         let sent = Instant::now();
         tx.send(update(sc, t, p))
@@ -226,6 +251,7 @@ pub async fn run(client: &mut Client, ui: &Ui, sc: &Scenario, name: &str) -> Res
         }
     }
     drop(tx);
+    run.loop_s = clock.elapsed().as_secs_f64();
     Ok(run)
 }
 

@@ -155,6 +155,7 @@ pub async fn run_via_rpc(
     sc: &Scenario,
     method: MethodArg,
     cleanup: bool,
+    pace: moving::Pace,
 ) -> Result<ScenarioRun> {
     let id = fresh_skill_id(sc);
     let skill = rpc::create(
@@ -173,7 +174,7 @@ pub async fn run_via_rpc(
             ui.line(rpc::report_table(r).trim_end());
         }
         if sc.is_moving() {
-            return closed_loop(client, ui, sc, &name, trained.model).await;
+            return closed_loop(client, ui, sc, &name, trained.model, pace).await;
         }
         ui.line("reproducing");
         let r = client
@@ -204,12 +205,13 @@ async fn closed_loop(
     sc: &Scenario,
     name: &str,
     model: Option<pb::Model>,
+    pace: moving::Pace,
 ) -> Result<ScenarioRun> {
     let mut free = reproduce_request(sc, name, MethodArg::None);
     free.obstacles.clear();
     let r = client.reproduce(free).await?.into_inner();
     let (mean, (train_s, _)) = response_to_domain(&r);
-    let run = moving::run(client, ui, sc, name).await?;
+    let run = moving::run(client, ui, sc, name, pace).await?;
     let reference: Vec<Vec<f64>> = mean.reference.iter().map(|w| w.position.clone()).collect();
     let goal = match &sc.goal {
         Some(g) => g.clone(),

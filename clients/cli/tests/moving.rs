@@ -230,9 +230,19 @@ fn bench_moving_reports_the_replan_latency() {
         "--json",
     ]));
     let m = &v["moving"];
-    assert!(m["updates"].as_u64().unwrap() > 100, "{m}");
+    let updates = m["updates"].as_u64().unwrap();
+    assert!(updates > 100, "{m}");
     assert!(
         f(&m["p50_s"]) > 0.0 && f(&m["p50_s"]) <= f(&m["p99_s"]),
+        "{m}"
+    );
+    // the updates went out on the wall clock, one every 10 ms
+    assert!(f(&m["loop_s"]) >= 0.01 * (updates - 1) as f64, "{m}");
+    // and once more back to back, the same loop
+    let b = &m["back_to_back"];
+    assert_eq!(b["updates"].as_u64(), Some(updates), "{m}");
+    assert!(
+        f(&b["p50_s"]) > 0.0 && f(&b["p50_s"]) <= f(&b["p99_s"]),
         "{m}"
     );
     assert!(v["fit"]["median_s"].is_number());
